@@ -1,0 +1,84 @@
+//! The seam between the run loop and a solver backend. The CPU reference backend implements it
+//! now; the wgpu backend implements the same trait, so the run loop, outputs and dashboard do not
+//! know which one runs.
+
+use crate::scene::GridSpec;
+use glam::DVec2;
+use serde::Serialize;
+
+/// Figures of one output frame (DESIGN §8). Reduced by the backend (on the GPU for the GPU
+/// backend) so that only this small struct crosses to the host.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct FrameStats {
+    pub t: f64,
+    pub step: u64,
+    pub dt: f64,
+    /// Particles on the water sheet, falling, ever emitted, ever removed.
+    pub active: u64,
+    pub airborne: u64,
+    pub emitted: u64,
+    pub removed: u64,
+    pub neighbours_min: u32,
+    pub neighbours_mean: f64,
+    pub neighbours_max: u32,
+    /// std(ρ)/mean(ρ) over wet particles, and min/max of ρ_i/ρ0_i (ρ0_i = m_i/Δx²).
+    pub density_spread: f64,
+    pub rho_ratio_min: f64,
+    pub rho_ratio_max: f64,
+    /// Restraint acceleration magnitude (m/s²), mean over wet particles and max.
+    pub restraint_mean: f64,
+    pub restraint_max: f64,
+    pub max_speed: f64,
+    /// 99th-percentile speed over wet particles.
+    pub p99_speed: f64,
+    /// Water volume now (m³), and the ledger's initial, inflow and outflow volumes.
+    pub volume: f64,
+    pub volume_initial: f64,
+    pub volume_in: f64,
+    pub volume_out: f64,
+    /// |current − (initial + in − out)| / (initial + in).
+    pub ledger_error: f64,
+    /// Kinetic + potential energy (J).
+    pub energy: f64,
+    pub nan_count: u64,
+    /// CFL number of the last step: dt · max (c + |v|)/h.
+    pub cfl: f64,
+}
+
+/// A run that went unstable: which step, which particle, which quantity.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("unstable at step {step} (t = {t:.6} s): particle #{particle} has {quantity} = {value}")]
+pub struct Instability {
+    pub step: u64,
+    pub t: f64,
+    pub particle: u32,
+    pub quantity: String,
+    pub value: String,
+}
+
+/// The particles of the water sheet, for tests and checkpoints.
+#[derive(Debug, Clone, Default)]
+pub struct Snapshot {
+    pub id: Vec<u32>,
+    pub pos: Vec<DVec2>,
+    pub vel: Vec<DVec2>,
+    pub mass: Vec<f64>,
+    pub rho: Vec<f64>,
+    pub h: Vec<f64>,
+    pub airborne: Vec<bool>,
+}
+
+pub trait Backend: Send {
+    /// e.g. "cpu (rayon, 2 threads)".
+    fn name(&self) -> String;
+    fn time(&self) -> f64;
+    fn steps(&self) -> u64;
+    /// Steps until the simulated time is exactly `t` (the last step is shortened to land on it).
+    fn advance_to(&mut self, t: f64) -> Result<(), Instability>;
+    fn stats(&self) -> FrameStats;
+    /// Depth d(x) = Σ_j (m_j/ρw) W(x − x_j, h_j) at the centres of `grid`, row 0 south.
+    fn depth_field(&self, grid: &GridSpec) -> Vec<f64>;
+    /// Depth at arbitrary local points (gauges).
+    fn depth_at(&self, points: &[DVec2]) -> Vec<f64>;
+    fn snapshot(&self) -> Snapshot;
+}

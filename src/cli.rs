@@ -1,0 +1,77 @@
+//! Command-line interface (clap derive).
+
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "freshet",
+    version,
+    about = "SPH shallow-water simulation over real terrain"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BackendChoice {
+    /// A GPU adapter if any (software adapters included), else the CPU.
+    Auto,
+    Gpu,
+    Cpu,
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct SceneArgs {
+    /// Override a scene key, e.g. `--set particles.spacing=0.01` or `--set water.0.depth=0.2`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Seed for procedural terrain and emission (overrides terrain.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// Scene file; the built-in default scene when absent.
+    pub scene: Option<PathBuf>,
+    #[command(flatten)]
+    pub scene_args: SceneArgs,
+    #[arg(long, value_enum, default_value = "auto")]
+    pub backend: BackendChoice,
+    /// Parent directory of run directories.
+    #[arg(long, default_value = "out")]
+    pub out: PathBuf,
+    /// Stop at this simulated time (s).
+    #[arg(long)]
+    pub until: Option<f64>,
+    /// Log lines instead of the dashboard.
+    #[arg(long)]
+    pub headless: bool,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Simulate a scene and write its run directory.
+    Run(RunArgs),
+    /// Validate a scene and print the plan: passes, particles, memory, dt estimate.
+    Check {
+        scene: PathBuf,
+        #[command(flatten)]
+        scene_args: SceneArgs,
+    },
+    /// Analytic benchmarks: error against run time, per spacing.
+    Validate {
+        /// Directory holding the validation scenes.
+        #[arg(long, default_value = "scenes")]
+        scenes: PathBuf,
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: BackendChoice,
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Write the report as JSON to this file too.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+}

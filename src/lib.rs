@@ -1,0 +1,17 @@
+//! freshet: SPH shallow-water simulation (SPH-SWE) over real terrain.
+//!
+//! Layout: [`scene`] turns TOML into a validated [`scene::Scene`]; [`model`] holds the numerical
+//! model independent of backends; [`cpu`] is the rayon reference backend behind the
+//! [`backend::Backend`] seam; [`run`] owns time stepping, outputs and logs; [`report`] writes
+//! files; [`validation`] compares runs with analytic solutions.
+
+pub mod backend;
+pub mod cli;
+pub mod commands;
+pub mod cpu;
+pub mod error;
+pub mod model;
+pub mod report;
+pub mod run;
+pub mod scene;
+pub mod validation;

@@ -1,0 +1,7 @@
+//! The numerical model, independent of any backend.
+
+pub mod analytic;
+pub mod kernels;
+pub mod params;
+pub mod plan;
+pub mod rng;

@@ -1,0 +1,496 @@
+//! The scene file as written by the user: TOML, every table `deny_unknown_fields`, every default
+//! in this one file. Coordinates are the terrain's own (world) coordinates: metres in the DEM's
+//! projection for real terrain, from (0, 0) for procedural terrain.
+//!
+//! These structs are kept flat (no internally tagged enums) so that serde reports every error at
+//! the exact key, with line and column.
+
+use crate::model::kernels::KernelKind;
+use crate::model::params::{Bed, Pressure, Smoothing, Viscosity};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneSpec {
+    /// Short name; the run directory is `<name>-<yyyymmdd-hhmmss>`. Defaults to the file stem.
+    #[serde(default)]
+    pub name: Option<String>,
+    #[serde(default)]
+    pub description: Option<String>,
+    pub terrain: TerrainSpec,
+    #[serde(default)]
+    pub particles: ParticlesSpec,
+    #[serde(default)]
+    pub model: ModelSpec,
+    #[serde(default)]
+    pub time: TimeSpec,
+    #[serde(default)]
+    pub boundary: BoundarySpec,
+    #[serde(default)]
+    pub output: OutputSpec,
+    #[serde(default)]
+    pub friction: FrictionSpec,
+    #[serde(default)]
+    pub water: Vec<WaterSpec>,
+    #[serde(default)]
+    pub inflow: Vec<InflowSpec>,
+    #[serde(default)]
+    pub outflow: Vec<OutflowSpec>,
+    #[serde(default)]
+    pub obstacle: Vec<ObstacleSpec>,
+    #[serde(default)]
+    pub gauge: Vec<GaugeSpec>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TerrainKind {
+    /// H = base.
+    Flat,
+    /// H = base + slope · (x, y).
+    Slope,
+    /// Paraboloid H = bowl_depth · (r²/bowl_radius² − 1) around `center` (Thacker's bowl).
+    Bowl,
+    /// Parabolic ridge across x: H = max(0, ridge_height − ridge_curvature (x − ridge_x)²)
+    /// (the SWASHES lake-at-rest bed).
+    Ridge,
+    /// Seeded fractal value noise (fBm), like the paper's Unity terrain.
+    Noise,
+    /// A DEM file: ESRI ASCII `.asc`, GeoTIFF `.tif`, 16-bit PNG `.png`, NumPy `.npz`.
+    File,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum NoDataPolicy {
+    /// NoData cells become walls (static boundary particles along their edge).
+    #[default]
+    Wall,
+    /// Any NoData cell is an error.
+    Refuse,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TerrainSpec {
+    pub kind: TerrainKind,
+    /// Procedural: extent [Lx, Ly] in metres.
+    #[serde(default)]
+    pub size: Option<[f64; 2]>,
+    /// Procedural: grid spacing of the sampled heightfield (m). PNG: cell size (m).
+    #[serde(default)]
+    pub cell: Option<f64>,
+    #[serde(default)]
+    pub base: f64,
+    #[serde(default)]
+    pub slope: Option<[f64; 2]>,
+    #[serde(default)]
+    pub center: Option<[f64; 2]>,
+    #[serde(default)]
+    pub bowl_depth: Option<f64>,
+    #[serde(default)]
+    pub bowl_radius: Option<f64>,
+    #[serde(default)]
+    pub ridge_x: Option<f64>,
+    #[serde(default)]
+    pub ridge_height: Option<f64>,
+    #[serde(default)]
+    pub ridge_curvature: Option<f64>,
+    /// Noise: peak-to-peak amplitude (m), feature size of the first octave (m), octaves, seed.
+    #[serde(default)]
+    pub amplitude: Option<f64>,
+    #[serde(default)]
+    pub feature: Option<f64>,
+    #[serde(default)]
+    pub octaves: Option<u32>,
+    #[serde(default)]
+    pub seed: Option<u64>,
+    /// Gaussian bumps (positive height) and pits (negative height) added to procedural terrain.
+    #[serde(default)]
+    pub bumps: Vec<BumpSpec>,
+    /// File: path, relative to the scene file, or `data:REL` under `$FRESHET_DATA`.
+    #[serde(default)]
+    pub path: Option<String>,
+    #[serde(default)]
+    pub nodata: NoDataPolicy,
+    /// PNG: metres per grey level and the height of grey level 0.
+    #[serde(default)]
+    pub height_scale: Option<f64>,
+    #[serde(default)]
+    pub height_offset: Option<f64>,
+    /// NPZ: the array name of the elevations.
+    #[serde(default)]
+    pub array: Option<String>,
+    /// Optional crop of a DEM, [xmin, ymin, xmax, ymax] in world coordinates.
+    #[serde(default)]
+    pub crop: Option<[f64; 4]>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BumpSpec {
+    pub center: [f64; 2],
+    pub radius: f64,
+    pub height: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParticlesSpec {
+    /// Initial particle spacing Δx (m). Particle mass is ρw · depth · Δx².
+    #[serde(default = "d_spacing")]
+    pub spacing: f64,
+    /// Kernel support radius as a multiple of the spacing: h0 = h_factor · Δx (paper: 2.66).
+    #[serde(default = "d_h_factor")]
+    pub h_factor: f64,
+    /// Bounds on the variable smoothing length, as multiples of h0.
+    #[serde(default = "d_h_min")]
+    pub h_min: f64,
+    #[serde(default = "d_h_max")]
+    pub h_max: f64,
+    /// Refuse scenes that would need more particles than this (initial + all inflow).
+    #[serde(default = "d_max_particles")]
+    pub max_particles: u64,
+}
+
+fn d_spacing() -> f64 {
+    0.05
+}
+fn d_h_factor() -> f64 {
+    2.66
+}
+fn d_h_min() -> f64 {
+    0.5
+}
+fn d_h_max() -> f64 {
+    3.0
+}
+fn d_max_particles() -> u64 {
+    4_000_000
+}
+
+impl Default for ParticlesSpec {
+    fn default() -> Self {
+        ParticlesSpec {
+            spacing: d_spacing(),
+            h_factor: d_h_factor(),
+            h_min: d_h_min(),
+            h_max: d_h_max(),
+            max_particles: d_max_particles(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSpec {
+    #[serde(default)]
+    pub kernel: KernelKind,
+    #[serde(default)]
+    pub smoothing: Smoothing,
+    #[serde(default)]
+    pub pressure: Pressure,
+    #[serde(default)]
+    pub bed: Bed,
+    #[serde(default)]
+    pub viscosity: Viscosity,
+    /// Monaghan's α for `artificial`; the scale of the Lax–Friedrichs flux for `lax_friedrichs`.
+    #[serde(default = "d_alpha")]
+    pub alpha: f64,
+    /// Dynamic viscosity μ of `viscosity = "paper"` (Table 1: 0.1).
+    #[serde(default = "d_mu")]
+    pub mu: f64,
+    /// Gas constant k of `pressure = "gas"` (Table 1: 10) and its rest density ρ0 (kg/m²).
+    #[serde(default = "d_gas_k")]
+    pub gas_k: f64,
+    #[serde(default = "d_rho0")]
+    pub gas_rho0: f64,
+    /// Newton solve of density and smoothing length: relative tolerance, most iterations.
+    #[serde(default = "d_newton_tol")]
+    pub newton_tol: f64,
+    #[serde(default = "d_newton_iters")]
+    pub newton_iters: u32,
+    #[serde(default = "d_g")]
+    pub gravity: f64,
+    #[serde(default = "d_rho_w")]
+    pub water_density: f64,
+    #[serde(default)]
+    pub restraint: RestraintSpec,
+}
+
+fn d_alpha() -> f64 {
+    0.3
+}
+fn d_mu() -> f64 {
+    0.1
+}
+fn d_gas_k() -> f64 {
+    10.0
+}
+fn d_rho0() -> f64 {
+    1000.0
+}
+fn d_newton_tol() -> f64 {
+    1e-3
+}
+fn d_newton_iters() -> u32 {
+    8
+}
+fn d_g() -> f64 {
+    9.81
+}
+fn d_rho_w() -> f64 {
+    1000.0
+}
+
+impl Default for ModelSpec {
+    fn default() -> Self {
+        toml::from_str("").expect("model defaults")
+    }
+}
+
+/// The paper's terrain-difference restraint (eqs 11–12). See `model::restraint` for the reading
+/// of the equations that freshet implements.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RestraintSpec {
+    #[serde(default)]
+    pub enabled: bool,
+    /// Dimensionless strength β.
+    #[serde(default = "d_strength")]
+    pub strength: f64,
+    /// The paper's α: stencil half-width h_D = α h0 (ρ0/ρ)^½ (paper: 0.5).
+    #[serde(default = "d_stencil")]
+    pub alpha: f64,
+}
+
+fn d_strength() -> f64 {
+    1.0
+}
+fn d_stencil() -> f64 {
+    0.5
+}
+
+impl Default for RestraintSpec {
+    fn default() -> Self {
+        RestraintSpec {
+            enabled: false,
+            strength: d_strength(),
+            alpha: d_stencil(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeSpec {
+    /// Simulated duration (s).
+    #[serde(default = "d_end")]
+    pub end: f64,
+    /// Fixed step (s); absent means adaptive (CFL).
+    #[serde(default)]
+    pub dt: Option<f64>,
+    /// Courant number C of the adaptive step dt = C · min h/(c + |v|).
+    #[serde(default = "d_cfl")]
+    pub cfl: f64,
+    /// A fixed dt that breaks the CFL bound mid-run is sub-stepped when true, else the run stops.
+    #[serde(default)]
+    pub substep: bool,
+    /// Interval between output frames (s): stats, gauges, max depth.
+    #[serde(default = "d_output_every")]
+    pub output_every: f64,
+    /// Times (s) at which depth fields are written to `fields/depth_<t>.asc`.
+    #[serde(default)]
+    pub fields: Vec<f64>,
+}
+
+fn d_end() -> f64 {
+    10.0
+}
+fn d_cfl() -> f64 {
+    0.3
+}
+fn d_output_every() -> f64 {
+    0.5
+}
+
+impl Default for TimeSpec {
+    fn default() -> Self {
+        toml::from_str("").expect("time defaults")
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Edge {
+    /// Reflecting wall (mirror particles).
+    #[default]
+    Wall,
+    /// Water that crosses the edge leaves the domain and is counted as outflow.
+    Open,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoundarySpec {
+    #[serde(default)]
+    pub west: Edge,
+    #[serde(default)]
+    pub east: Edge,
+    #[serde(default)]
+    pub south: Edge,
+    #[serde(default)]
+    pub north: Edge,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    /// Cell size of the depth fields and the max-depth raster; default: the terrain's grid.
+    #[serde(default)]
+    pub field_cell: Option<f64>,
+    /// Depth (m) below which a cell counts as dry (max-depth raster, fronts).
+    #[serde(default = "d_wet")]
+    pub wet_depth: f64,
+    /// Write the max-depth raster.
+    #[serde(default = "d_true")]
+    pub max_depth: bool,
+}
+
+fn d_wet() -> f64 {
+    1e-4
+}
+fn d_true() -> bool {
+    true
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        toml::from_str("").expect("output defaults")
+    }
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrictionSpec {
+    /// Manning's n everywhere (s/m^⅓); 0 = no friction.
+    #[serde(default)]
+    pub manning: f64,
+    /// Polygons with their own n (the last zone containing a point wins).
+    #[serde(default)]
+    pub zone: Vec<FrictionZoneSpec>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrictionZoneSpec {
+    pub region: RegionSpec,
+    pub manning: f64,
+}
+
+/// Exactly one of `rect`, `circle`, `polygon`, `file`.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegionSpec {
+    /// [xmin, ymin, xmax, ymax]
+    #[serde(default)]
+    pub rect: Option<[f64; 4]>,
+    /// [cx, cy, radius]
+    #[serde(default)]
+    pub circle: Option<[f64; 3]>,
+    #[serde(default)]
+    pub polygon: Option<Vec<[f64; 2]>>,
+    /// A CSV polygon, one `x,y` vertex a line (a header line is skipped).
+    #[serde(default)]
+    pub file: Option<String>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WaterSpec {
+    pub region: RegionSpec,
+    /// Water depth (m), or ...
+    #[serde(default)]
+    pub depth: Option<f64>,
+    /// ... a surface level η (m): depth = η − H where positive. The surface may be tilted and
+    /// curved: η(x) = level + level_slope · (x − level_center) − level_curvature |x − level_center|²
+    /// (Thacker's initial surfaces).
+    #[serde(default)]
+    pub level: Option<f64>,
+    #[serde(default)]
+    pub level_center: [f64; 2],
+    #[serde(default)]
+    pub level_slope: [f64; 2],
+    #[serde(default)]
+    pub level_curvature: f64,
+    #[serde(default)]
+    pub velocity: [f64; 2],
+    /// Start the particles this high (m) above the terrain: they fall and join the sheet.
+    #[serde(default)]
+    pub drop_height: f64,
+    /// Adjust the masses so that the SPH depth equals the stated depth at every particle (a lake
+    /// starts at rest). Changes the volume slightly at free edges.
+    #[serde(default)]
+    pub balance: bool,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InflowSpec {
+    pub region: RegionSpec,
+    /// Constant discharge Q (m³/s), or ...
+    #[serde(default)]
+    pub discharge: Option<f64>,
+    /// ... a hydrograph CSV of `t,Q` rows (s, m³/s), linear in between.
+    #[serde(default)]
+    pub hydrograph: Option<String>,
+    /// Depth (m) one emitted particle represents: its volume is depth · Δx².
+    #[serde(default = "d_emit_depth")]
+    pub emit_depth: f64,
+    #[serde(default)]
+    pub velocity: [f64; 2],
+}
+
+fn d_emit_depth() -> f64 {
+    0.1
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutflowSpec {
+    pub region: RegionSpec,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObstacleKind {
+    Cylinder,
+    Box,
+    Polygon,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    pub kind: ObstacleKind,
+    /// Cylinder: centre and radius.
+    #[serde(default)]
+    pub center: Option<[f64; 2]>,
+    #[serde(default)]
+    pub radius: Option<f64>,
+    /// Box: [xmin, ymin, xmax, ymax].
+    #[serde(default)]
+    pub rect: Option<[f64; 4]>,
+    /// Polygon: vertices, or CSV files (a glob over file names is allowed: `houses/*.csv`).
+    #[serde(default)]
+    pub vertices: Option<Vec<[f64; 2]>>,
+    #[serde(default)]
+    pub files: Option<String>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GaugeSpec {
+    pub name: String,
+    pub at: [f64; 2],
+}
