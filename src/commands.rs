@@ -71,7 +71,7 @@ pub fn make_backend(scene: &Scene, choice: BackendChoice) -> Result<Box<dyn Back
 fn cmd_run(a: RunArgs) -> Result<()> {
     let scene = load_scene(a.scene.as_deref(), &a.scene_args)?;
     if let Some(u) = a.until {
-        if !(u > 0.0) {
+        if u.is_nan() || u <= 0.0 {
             return Err(Error::bad(format!(
                 "--until {u}: must be a positive time in seconds"
             )));

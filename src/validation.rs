@@ -192,7 +192,7 @@ pub fn all_cases(dir: &Path, mut progress: impl FnMut(&CaseResult)) -> Result<Ve
     };
     let base = load(dir, "ritter.toml", &[])?;
     for k in 0..3 {
-        let dx = base.spacing * 2f64.powi(-(k as i32) + 1);
+        let dx = base.spacing * 2f64.powi(1 - k);
         let s = load(dir, "ritter.toml", &[&format!("particles.spacing={dx}")])?;
         let o = sim(&s, 6.0)?;
         push(

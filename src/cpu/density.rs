@@ -61,16 +61,26 @@ fn rho_of_h(p: DVec2, h: f64, prm: &SimParams, sheet: &Sheet, bnd: &Boundary) ->
     (rho, drho)
 }
 
-pub fn density(
-    p: DVec2,
-    mass: f64,
-    h_prev: f64,
-    rho_prev: f64,
-    h_cap: f64,
-    prm: &SimParams,
-    sheet: &Sheet,
-    bnd: &Boundary,
-) -> DensityOut {
+/// What the density pass knows of particle i before it runs.
+#[derive(Clone, Copy)]
+pub struct Query {
+    pub pos: DVec2,
+    pub mass: f64,
+    /// Last step's smoothing length and density (the Newton start and eq 10's ρ).
+    pub h_prev: f64,
+    pub rho_prev: f64,
+    /// Largest h the neighbour grid supports this step.
+    pub h_cap: f64,
+}
+
+pub fn density(q: &Query, prm: &SimParams, sheet: &Sheet, bnd: &Boundary) -> DensityOut {
+    let Query {
+        pos: p,
+        mass,
+        h_prev,
+        rho_prev,
+        h_cap,
+    } = *q;
     let kappa = prm.kappa as f64;
     let (h_min, h_max) = (prm.h_min as f64, (prm.h_max as f64).min(h_cap));
     match prm.smoothing() {

@@ -18,6 +18,17 @@ pub fn manning(v: DVec2, depth: f64, n: f64, dt: f64, prm: &SimParams) -> DVec2 
     v / (1.0 + dt * prm.gravity as f64 * n * n * v.length() / d.powf(4.0 / 3.0))
 }
 
+/// A particle's motion over the last step, as the restraint sees it.
+#[derive(Clone, Copy)]
+pub struct Motion {
+    pub v: DVec2,
+    pub pos: DVec2,
+    /// Position a step before (the paper's P).
+    pub prev: DVec2,
+    pub depth: f64,
+    pub h: f64,
+}
+
 /// The terrain-difference restraint (paper eqs 11–12), as freshet reads it.
 ///
 /// Eq 11: f = (ρ_i/ρw) · NP, with N the terrain point under the particle now and P the one a
@@ -32,16 +43,14 @@ pub fn manning(v: DVec2, depth: f64, n: f64, dt: f64, prm: &SimParams) -> DVec2 
 /// relief crossed, and vanishes on flat ground and at rest. Returns the corrected velocity and
 /// the magnitude of the acceleration it applied, |Δv|/dt.
 #[inline]
-pub fn restraint(
-    v: DVec2,
-    pos: DVec2,
-    prev: DVec2,
-    depth: f64,
-    h: f64,
-    dt: f64,
-    prm: &SimParams,
-    terrain: &Heightfield,
-) -> (DVec2, f64) {
+pub fn restraint(m: &Motion, dt: f64, prm: &SimParams, terrain: &Heightfield) -> (DVec2, f64) {
+    let Motion {
+        v,
+        pos,
+        prev,
+        depth,
+        h,
+    } = *m;
     let step = pos - prev;
     if step.length_squared() == 0.0 || dt <= 0.0 {
         return (v, 0.0);

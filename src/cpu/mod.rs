@@ -258,7 +258,7 @@ impl CpuBackend {
     }
 
     fn volume(&self) -> f64 {
-        self.mass.iter().sum::<f64>() / self.prm.water_density as f64
+        self.mass.iter().sum::<f64>() / self.prm.water_density as f64 + 0.0
     }
 
     fn on_sheet(&self, i: usize) -> bool {
@@ -357,16 +357,16 @@ impl CpuBackend {
             .into_par_iter()
             .map(|k| {
                 let i = sheet.src[k] as usize;
-                density::density(
-                    sheet.pos[k],
-                    sheet.mass[k],
-                    self.h[i],
-                    self.rho[i],
-                    cap,
-                    prm,
-                    sheet,
-                    bnd,
-                )
+                {
+                    let q = density::Query {
+                        pos: sheet.pos[k],
+                        mass: sheet.mass[k],
+                        h_prev: self.h[i],
+                        rho_prev: self.rho[i],
+                        h_cap: cap,
+                    };
+                    density::density(&q, prm, sheet, bnd)
+                }
             })
             .collect();
         for (k, d) in out.into_iter().enumerate() {
@@ -428,8 +428,11 @@ impl CpuBackend {
         let rw = self.prm.water_density as f64;
         let mut rate: f64 = 0.0; // max (c + |v|)/h
         let mut acc_dt = f64::INFINITY;
+        let h0 = self.prm.h0 as f64;
         for i in 0..self.pos.len() {
             if !self.on_sheet(i) {
+                // Falling particles move at most C·h0 a step, so they meet the surface.
+                rate = rate.max((self.vel[i].length() + self.vz[i].abs() + (g * h0).sqrt()) / h0);
                 continue;
             }
             let c = forces::wave_speed(g, self.rho[i] / rw);
@@ -438,6 +441,10 @@ impl CpuBackend {
             if a > 0.0 {
                 acc_dt = acc_dt.min(0.25 * (self.h[i] / a).sqrt());
             }
+        }
+        // Freshly emitted water must be resolved from its first step.
+        for f in &self.inflows {
+            rate = rate.max(((g * f.inflow.emit_depth).sqrt() + f.inflow.velocity.length()) / h0);
         }
         let cfl = if rate > 0.0 {
             self.prm.cfl as f64 / rate
@@ -536,18 +543,6 @@ impl CpuBackend {
         let g = prm.gravity as f64;
         let rw = prm.water_density as f64;
         let n = self.pos.len();
-        // Falling water joins the sheet where it reaches the surface.
-        for i in 0..n {
-            if !self.on_sheet(i) {
-                let surface = self.terrain.height_at(self.pos[i]) + self.depth_point(self.pos[i]);
-                if self.z[i] <= surface {
-                    self.z[i] = f64::NAN;
-                    self.vz[i] = 0.0;
-                    self.h[i] = prm.h0 as f64;
-                    self.rho[i] = self.mass[i] / (self.spacing * self.spacing);
-                }
-            }
-        }
         // Kick (half) with friction and the restraint; ballistic fall for airborne particles.
         for i in 0..n {
             if self.on_sheet(i) {
@@ -557,16 +552,14 @@ impl CpuBackend {
                     v = integrate::manning(v, d, self.manning_at(self.pos[i]), 0.5 * dt, &prm);
                 }
                 if prm.restraint_on != 0 {
-                    let (vr, mag) = integrate::restraint(
+                    let m = integrate::Motion {
                         v,
-                        self.pos[i],
-                        self.prev[i],
-                        d,
-                        self.h[i],
-                        dt,
-                        &prm,
-                        &self.terrain,
-                    );
+                        pos: self.pos[i],
+                        prev: self.prev[i],
+                        depth: d,
+                        h: self.h[i],
+                    };
+                    let (vr, mag) = integrate::restraint(&m, dt, &prm, &self.terrain);
                     v = vr;
                     self.restraint[i] = mag;
                 }
@@ -579,12 +572,12 @@ impl CpuBackend {
         // Drift, with walls, obstacles, NoData cells and open edges.
         let margin = 0.05 * self.spacing;
         let mut gone = vec![false; n];
-        for i in 0..n {
+        for (i, gone) in gone.iter_mut().enumerate() {
             self.prev[i] = self.pos[i];
             let mut p = self.pos[i] + self.vel[i] * dt;
             let mut v = self.vel[i];
             if !integrate::domain_edges(&mut p, &mut v, &prm) {
-                gone[i] = true;
+                *gone = true;
                 continue;
             }
             integrate::push_out(&mut p, &mut v, &self.obstacles, margin);
@@ -593,12 +586,24 @@ impl CpuBackend {
                 v = -v;
             }
             if self.outflows.iter().any(|o| o.contains(p)) {
-                gone[i] = true;
+                *gone = true;
             }
             self.pos[i] = p;
             self.vel[i] = v;
         }
         self.remove(&gone);
+        // Falling water joins the sheet where it reaches the surface.
+        for i in 0..self.pos.len() {
+            if !self.on_sheet(i) {
+                let surface = self.terrain.height_at(self.pos[i]) + self.depth_point(self.pos[i]);
+                if self.z[i] <= surface {
+                    self.z[i] = f64::NAN;
+                    self.vz[i] = 0.0;
+                    self.h[i] = prm.h0 as f64;
+                    self.rho[i] = self.mass[i] / (self.spacing * self.spacing);
+                }
+            }
+        }
         self.emit(dt);
         // New density and forces at the new positions; the kick's velocity is v(n+½).
         self.rebuild_sheet();

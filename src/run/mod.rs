@@ -58,13 +58,15 @@ pub fn time_label(t: f64) -> String {
 
 pub fn log_line(s: &FrameStats) -> String {
     format!(
-        "t={:>9.4}s step={:>7} dt={:.3e} cfl={:.2} n={} air={} nb={}/{:.1}/{} spread={:.4} restr={:.3e} vmax={:.4} vol={:.6e} ledger={:.1e} nan={}",
+        "t={:>9.4}s step={:>7} dt={:.3e} cfl={:.2} n={} air={} in={} out={} nb={}/{:.1}/{} spread={:.4} restr={:.3e} vmax={:.4} vol={:.6e} ledger={:.1e} nan={}",
         s.t,
         s.step,
         s.dt,
         s.cfl,
         s.active,
         s.airborne,
+        s.emitted,
+        s.removed,
         s.neighbours_min,
         s.neighbours_mean,
         s.neighbours_max,

@@ -1,0 +1,353 @@
+//! The command line: bad input exits 2 with a message that says what and where, and leaves no
+//! run directory; the default scene runs headless with no files; `check` prints the plan.
+
+mod common;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn freshet(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_freshet"))
+        .args(args)
+        .current_dir(cwd)
+        .env_remove("FRESHET_DATA")
+        .output()
+        .expect("run freshet")
+}
+
+const GOOD: &str = r#"[terrain]
+kind = "flat"
+size = [2.0, 1.0]
+cell = 0.05
+[particles]
+spacing = 0.05
+[time]
+end = 0.5
+output_every = 0.25
+[[water]]
+region = { rect = [0.0, 0.0, 1.0, 1.0] }
+depth = 0.05
+"#;
+
+struct Case {
+    name: &'static str,
+    scene: String,
+    extra: Vec<&'static str>,
+    /// Fragments the error message must contain.
+    expect: Vec<&'static str>,
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Runs `freshet run` on a bad scene: exit code 2, the expected message, no run directory.
+fn assert_refused(c: &Case) {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "bad.toml", &c.scene);
+    write(dir.path(), "nodata.asc", "ncols 3\nnrows 2\nxllcorner 0\nyllcorner 0\ncellsize 1\nNODATA_value -9999\n-9999 -9999 -9999\n-9999 -9999 -9999\n");
+    write(
+        dir.path(),
+        "malformed.asc",
+        "ncols 3\nnrows 2\nxllcorner 0\nyllcorner 0\ncellsize 1\n1 2 3\n4 x5 6\n",
+    );
+    write(dir.path(), "hydro.csv", "t,Q\n0,1\n10,2\n5,3\n");
+    let mut args = vec!["run", "bad.toml", "--headless", "--out", "out"];
+    args.extend(&c.extra);
+    let o = freshet(&args, dir.path());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}: exit {:?}, stderr: {err}",
+        c.name,
+        o.status.code()
+    );
+    for e in &c.expect {
+        assert!(err.contains(e), "{}: message lacks '{e}':\n{err}", c.name);
+    }
+    let out = dir.path().join("out");
+    let left: Vec<_> = std::fs::read_dir(&out)
+        .map(|d| d.flatten().map(|e| e.path()).collect())
+        .unwrap_or_default();
+    assert!(left.is_empty(), "{}: left {left:?} behind", c.name);
+}
+
+fn case(name: &'static str, scene: String, expect: Vec<&'static str>) -> Case {
+    Case {
+        name,
+        scene,
+        extra: vec![],
+        expect,
+    }
+}
+
+#[test]
+fn bad_inputs_are_refused_with_located_messages() {
+    let cases = vec![
+        case("unknown key", GOOD.replace("spacing = 0.05", "spacing = 0.05\nspacin = 1"), vec!["bad.toml:7:1", "unknown field `spacin`"]),
+        case("wrong type", GOOD.replace("depth = 0.05", "depth = \"deep\""), vec!["bad.toml:12:9", "expected"]),
+        case("negative spacing", GOOD.replace("spacing = 0.05", "spacing = -0.05"), vec!["bad.toml:6:11", "particles.spacing", "-0.05"]),
+        case("TOML syntax", GOOD.replace("[time]", "[time"), vec!["bad.toml:7:"]),
+        case(
+            "missing DEM",
+            GOOD.replace("kind = \"flat\"\nsize = [2.0, 1.0]\ncell = 0.05", "kind = \"file\"\npath = \"nowhere.asc\""),
+            vec!["bad.toml:3:8", "nowhere.asc", "does not exist"],
+        ),
+        case(
+            "malformed DEM",
+            GOOD.replace("kind = \"flat\"\nsize = [2.0, 1.0]\ncell = 0.05", "kind = \"file\"\npath = \"malformed.asc\""),
+            vec!["malformed.asc:7", "cell 2 of row 2", "x5"],
+        ),
+        case(
+            "all-NoData DEM",
+            GOOD.replace("kind = \"flat\"\nsize = [2.0, 1.0]\ncell = 0.05", "kind = \"file\"\npath = \"nodata.asc\""),
+            vec!["nodata.asc", "every one of its 3 × 2 cells is NoData"],
+        ),
+        case(
+            "inflow outside the terrain",
+            format!("{GOOD}[[inflow]]\nregion = {{ circle = [5.0, 0.5, 0.2] }}\ndischarge = 1.0\n"),
+            vec!["bad.toml:14:", "inflow[0].region", "inside the terrain"],
+        ),
+        case("fixed dt above CFL", GOOD.replace("end = 0.5", "end = 0.5\ndt = 0.5"), vec!["bad.toml:9:6", "time.dt", "CFL bound"]),
+        case(
+            "too many particles",
+            GOOD.replace("spacing = 0.05", "spacing = 0.05\nmax_particles = 100"),
+            vec!["particles.spacing", "about 400 particles", "max_particles = 100", "would fit"],
+        ),
+        case("region with two shapes", GOOD.replace("rect = [0.0, 0.0, 1.0, 1.0]", "rect = [0.0, 0.0, 1.0, 1.0], circle = [0.5, 0.5, 0.1]"), vec!["bad.toml:11:", "exactly one of rect, circle"]),
+        case("empty rect", GOOD.replace("rect = [0.0, 0.0, 1.0, 1.0]", "rect = [1.0, 0.0, 0.0, 1.0]"), vec!["water[0].region.rect", "is empty"]),
+        case("field after the end", GOOD.replace("output_every = 0.25", "output_every = 0.25\nfields = [3.0]"), vec!["bad.toml:10:", "field time 3 s"]),
+        case("gauge outside", format!("{GOOD}[[gauge]]\nname = \"g\"\nat = [9.0, 9.0]\n"), vec!["bad.toml:15:", "gauge 'g'", "outside the terrain"]),
+        case(
+            "hydrograph out of order",
+            format!("{GOOD}[[inflow]]\nregion = {{ circle = [1.5, 0.5, 0.2] }}\nhydrograph = \"hydro.csv\"\n"),
+            vec!["hydro.csv:4", "times must increase"],
+        ),
+        case("h_factor out of range", GOOD.replace("spacing = 0.05", "spacing = 0.05\nh_factor = 9"), vec!["bad.toml:7:12", "particles.h_factor"]),
+        Case { name: "bad --set value", scene: GOOD.into(), extra: vec!["--set", "particles.spacing=\"x\""], expect: vec!["--set"] },
+        Case { name: "--set on a non-table", scene: GOOD.into(), extra: vec!["--set", "time.end.x=1"], expect: vec!["--set time.end.x=1", "not inside a table"] },
+        Case { name: "--set negative", scene: GOOD.into(), extra: vec!["--set", "water.0.depth=-1"], expect: vec!["--set water.0.depth=-1", "water[0].depth"] },
+        Case { name: "--until negative", scene: GOOD.into(), extra: vec!["--until=-1"], expect: vec!["--until -1"] },
+        Case { name: "data: without FRESHET_DATA", scene: GOOD.replace("kind = \"flat\"\nsize = [2.0, 1.0]\ncell = 0.05", "kind = \"file\"\npath = \"data:terrain/zh_dem_25.tif\""), extra: vec![], expect: vec!["bad.toml:3:8", "FRESHET_DATA"] },
+    ];
+    assert!(cases.len() >= 12);
+    for c in &cases {
+        assert_refused(c);
+    }
+}
+
+#[test]
+fn a_missing_scene_file_is_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = freshet(&["run", "nope.toml", "--out", "out"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nope.toml: cannot read"));
+    assert!(!dir.path().join("out").exists());
+}
+
+#[test]
+fn truncated_and_foreign_geotiffs_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let tif = dir.path().join("dem.tif");
+    // A TIFF without georeferencing, and the same file cut short.
+    let mut bytes = Vec::new();
+    {
+        let mut enc = tiff::encoder::TiffEncoder::new(std::io::Cursor::new(&mut bytes)).unwrap();
+        enc.write_image::<tiff::encoder::colortype::Gray16>(4, 3, &[1u16; 12])
+            .unwrap();
+    }
+    std::fs::write(&tif, &bytes).unwrap();
+    let scene = GOOD.replace(
+        "kind = \"flat\"\nsize = [2.0, 1.0]\ncell = 0.05",
+        "kind = \"file\"\npath = \"dem.tif\"",
+    );
+    write(dir.path(), "s.toml", &scene);
+    let o = freshet(&["check", "s.toml"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("not a GeoTIFF"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    std::fs::write(&tif, &bytes[..bytes.len() / 3]).unwrap();
+    let o = freshet(&["check", "s.toml"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("dem.tif"));
+    // The real DEM, truncated.
+    if let Some(data) = common::data_dir() {
+        let real = std::fs::read(data.join("terrain/zh_dem_25.tif")).unwrap();
+        std::fs::write(&tif, &real[..real.len() / 2]).unwrap();
+        let o = freshet(&["check", "s.toml"], dir.path());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains("dem.tif") && err.contains("not a readable GeoTIFF"),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn default_scene_runs_headless_without_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = freshet(&[], dir.path());
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        out.contains("scene 'default'") && out.contains("finished: t = 20 s"),
+        "{out}"
+    );
+    let runs: Vec<PathBuf> = std::fs::read_dir(dir.path().join("out"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    assert_eq!(runs.len(), 1);
+    let run = &runs[0];
+    for f in [
+        "scene.toml",
+        "run.json",
+        "stats.jsonl",
+        "gauges.csv",
+        "max_depth.asc",
+        "fields/depth_20.asc",
+    ] {
+        assert!(run.join(f).is_file(), "missing {f}");
+    }
+    // No temporary files left behind.
+    for e in walk(run) {
+        assert!(
+            !e.file_name().unwrap().to_string_lossy().contains(".tmp"),
+            "{e:?}"
+        );
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap();
+    assert_eq!(json["status"], "finished");
+    let stats = std::fs::read_to_string(run.join("stats.jsonl")).unwrap();
+    assert_eq!(
+        stats.lines().count(),
+        21,
+        "one line per output frame, t = 0 … 20 s"
+    );
+    for l in stats.lines() {
+        let v: serde_json::Value = serde_json::from_str(l).unwrap();
+        for k in [
+            "t",
+            "step",
+            "dt",
+            "steps_per_s",
+            "active",
+            "airborne",
+            "emitted",
+            "removed",
+            "neighbours_min",
+            "neighbours_mean",
+            "neighbours_max",
+            "density_spread",
+            "restraint_mean",
+            "restraint_max",
+            "max_speed",
+            "volume",
+            "ledger_error",
+            "energy",
+            "nan_count",
+        ] {
+            assert!(!v[k].is_null(), "stats line lacks {k}: {l}");
+        }
+    }
+    // The resolved scene reloads as it is.
+    let again = freshet(
+        &["check", run.join("scene.toml").to_str().unwrap()],
+        dir.path(),
+    );
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+}
+
+fn walk(d: &Path) -> Vec<PathBuf> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir(d).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            v.extend(walk(&p));
+        } else {
+            v.push(p);
+        }
+    }
+    v
+}
+
+#[test]
+fn ritter_run_writes_fields_in_scene_coordinates() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = common::scenes_dir().join("ritter.toml");
+    let o = freshet(
+        &[
+            "run",
+            scene.to_str().unwrap(),
+            "--backend",
+            "cpu",
+            "--headless",
+            "--out",
+            "out",
+            "--set",
+            "particles.spacing=0.02",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let run = std::fs::read_dir(dir.path().join("out"))
+        .unwrap()
+        .flatten()
+        .next()
+        .unwrap()
+        .path();
+    let asc = std::fs::read_to_string(run.join("fields/depth_6.asc")).unwrap();
+    assert!(
+        asc.contains("xllcorner    0\n")
+            && asc.contains("ncols        1000\n")
+            && asc.contains("nrows        8\n"),
+        "{}",
+        &asc[..200]
+    );
+    let scene_toml = std::fs::read_to_string(run.join("scene.toml")).unwrap();
+    assert!(
+        scene_toml.contains("spacing = 0.02"),
+        "overrides are recorded in the resolved scene"
+    );
+}
+
+#[test]
+fn check_prints_the_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = common::scenes_dir().join("obstacles.toml");
+    let o = freshet(&["check", scene.to_str().unwrap()], dir.path());
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success());
+    for want in [
+        "scene 'obstacles' is valid",
+        "boundary particles",
+        "passes (per step, in order)",
+        "removal",
+        "forces",
+        "bytes per particle",
+        "stable dt",
+    ] {
+        assert!(out.contains(want), "check output lacks '{want}':\n{out}");
+    }
+    assert!(!dir.path().join("out").exists(), "check writes nothing");
+}
+
+#[test]
+fn gpu_backend_is_refused_until_it_exists() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = freshet(&["run", "--backend", "gpu", "--out", "out"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no GPU backend"));
+}

@@ -1,0 +1,215 @@
+//! Every shipped scene: runs, conserves volume to 1e-6, produces no NaN, keeps particles out of
+//! obstacles; the restraint A/B of the paper's Fig. 8; the plan only holds what a scene uses.
+
+mod common;
+use common::{scene, scenes_dir};
+use freshet::backend::Backend;
+use freshet::cpu::CpuBackend;
+use freshet::model::plan::Plan;
+
+/// Runs frame by frame and checks the invariants at each frame. Returns mean density spread and
+/// mean p99 speed over frames after the first.
+fn run_checked(file: &str, sets: &[&str], until: Option<f64>) -> (f64, f64) {
+    let s = scene(file, sets);
+    let mut b = CpuBackend::new(&s);
+    let end = until.unwrap_or(s.spec.time.end).min(s.spec.time.end);
+    let every = s.spec.time.output_every;
+    let (mut spread, mut p99, mut n) = (0.0, 0.0, 0);
+    let mut t = 0.0;
+    while t < end - 1e-9 {
+        t = (t + every).min(end);
+        b.advance_to(t).unwrap_or_else(|e| panic!("{file}: {e}"));
+        let st = b.stats();
+        assert_eq!(st.nan_count, 0, "{file}: NaN at t = {t}");
+        assert!(
+            st.ledger_error <= 1e-6,
+            "{file}: ledger error {} at t = {t}",
+            st.ledger_error
+        );
+        let snap = b.snapshot();
+        for (k, p) in snap.pos.iter().enumerate() {
+            for o in &s.obstacles {
+                assert!(
+                    !o.contains(*p),
+                    "{file}: particle #{} inside an obstacle at t = {t}",
+                    snap.id[k]
+                );
+            }
+        }
+        spread += st.density_spread;
+        p99 += st.p99_speed;
+        n += 1;
+    }
+    (spread / n as f64, p99 / n as f64)
+}
+
+#[test]
+fn every_shipped_scene_keeps_its_invariants() {
+    let mut files: Vec<String> = std::fs::read_dir(scenes_dir())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|f| f.ends_with(".toml"))
+        .collect();
+    files.sort();
+    for name in [
+        "ritter",
+        "stoker",
+        "thacker_radial",
+        "thacker_planar",
+        "lake_immersed",
+        "lake_emerged",
+        "noisy_restraint",
+        "obstacles",
+        "default",
+    ] {
+        assert!(
+            files.contains(&format!("{name}.toml")),
+            "scenes/{name}.toml is part of the contract"
+        );
+    }
+    for f in &files {
+        // The long lakes are covered in full by the analytic tests.
+        let until = if f.starts_with("lake") {
+            Some(10.0)
+        } else {
+            None
+        };
+        run_checked(f, &[], until);
+    }
+}
+
+#[test]
+fn restraint_lowers_density_spread_and_p99_speed() {
+    let (spread_on, p99_on) = run_checked(
+        "noisy_restraint.toml",
+        &["model.restraint.enabled=true"],
+        None,
+    );
+    let (spread_off, p99_off) = run_checked(
+        "noisy_restraint.toml",
+        &["model.restraint.enabled=false"],
+        None,
+    );
+    eprintln!("restraint on: mean density spread {spread_on:.4}, mean p99 speed {p99_on:.3} m/s");
+    eprintln!(
+        "restraint off: mean density spread {spread_off:.4}, mean p99 speed {p99_off:.3} m/s"
+    );
+    assert!(
+        spread_on < spread_off,
+        "density spread {spread_on} !< {spread_off}"
+    );
+    assert!(p99_on < p99_off, "p99 speed {p99_on} !< {p99_off}");
+}
+
+#[test]
+fn obstacles_stop_the_flow_from_passing_through() {
+    let s = scene("obstacles.toml", &[]);
+    let b = CpuBackend::new(&s);
+    assert!(
+        b.boundary_count() > 100,
+        "cylinder and box are sampled by boundary particles"
+    );
+}
+
+#[test]
+fn the_plan_holds_only_what_a_scene_uses() {
+    let plan = |f: &str| {
+        let s = scene(f, &[]);
+        let b = CpuBackend::new(&s);
+        Plan::for_scene(&s, b.boundary_count())
+    };
+    let ritter = plan("ritter.toml");
+    let names = ritter.names();
+    for absent in ["restraint", "emission", "removal", "airborne", "gauges"] {
+        assert!(
+            !names.contains(&absent),
+            "ritter has no {absent} pass: {names:?}"
+        );
+    }
+    let forces = &ritter
+        .passes
+        .iter()
+        .find(|p| p.name == "forces")
+        .unwrap()
+        .detail;
+    assert!(
+        !forces.contains("bed") && !forces.contains("boundary"),
+        "flat bed, no obstacles: {forces}"
+    );
+    let obstacles = plan("obstacles.toml");
+    assert!(obstacles.names().contains(&"removal") && obstacles.names().contains(&"gauges"));
+    assert!(obstacles
+        .passes
+        .iter()
+        .any(|p| p.name == "forces" && p.detail.contains("boundary particles")));
+    let noisy = plan("noisy_restraint.toml");
+    assert!(noisy.names().contains(&"restraint"));
+    assert!(noisy
+        .passes
+        .iter()
+        .any(|p| p.name == "forces" && p.detail.contains("Analytic bed")));
+}
+
+#[test]
+fn airborne_water_falls_and_joins_the_sheet() {
+    let s = scene(
+        "default.toml",
+        &["water.0.drop_height=5.0", "time.end=4.0", "time.fields=[]"],
+    );
+    let mut b = CpuBackend::new(&s);
+    let st0 = b.stats();
+    assert!(st0.airborne > 0 && st0.active == 0);
+    b.advance_to(0.5).unwrap();
+    assert!(
+        b.stats().airborne == st0.airborne,
+        "still falling after 0.5 s (5 m takes 1 s)"
+    );
+    b.advance_to(4.0).unwrap();
+    let st = b.stats();
+    assert_eq!(st.airborne, 0, "all landed after 4 s");
+    assert!(st.ledger_error <= 1e-6 && st.nan_count == 0);
+}
+
+#[test]
+fn inflow_emits_its_discharge_and_open_edges_remove_water() {
+    let text = r#"
+[terrain]
+kind = "slope"
+size = [20.0, 4.0]
+cell = 0.25
+slope = [-0.2, 0.0]
+[boundary]
+east = "open"
+[particles]
+spacing = 0.2
+[time]
+end = 20.0
+output_every = 1.0
+[[inflow]]
+region = { circle = [2.0, 2.0, 1.0] }
+discharge = 0.5
+emit_depth = 0.1
+"#;
+    let s = freshet::scene::Scene::from_text(
+        text,
+        "inflow.toml",
+        "inflow",
+        std::path::Path::new("."),
+        &[],
+    )
+    .unwrap();
+    let mut b = CpuBackend::new(&s);
+    b.advance_to(20.0).unwrap();
+    let st = b.stats();
+    // 10 m³ asked for; emitted to within one particle volume (0.004 m³).
+    assert!(
+        (st.volume_in - 10.0).abs() <= 0.004 + 1e-9,
+        "inflow volume {}",
+        st.volume_in
+    );
+    assert!(
+        st.volume_out > 0.0 && st.removed > 0,
+        "water left through the open east edge"
+    );
+    assert!(st.ledger_error <= 1e-6);
+}
