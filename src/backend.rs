@@ -4,11 +4,12 @@
 
 use crate::scene::GridSpec;
 use glam::DVec2;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Figures of one output frame (DESIGN §8). Reduced by the backend (on the GPU for the GPU
 /// backend) so that only this small struct crosses to the host.
-#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(default)]
 pub struct FrameStats {
     pub t: f64,
     pub step: u64,
@@ -73,12 +74,27 @@ pub trait Backend: Send {
     fn name(&self) -> String;
     fn time(&self) -> f64;
     fn steps(&self) -> u64;
-    /// Steps until the simulated time is exactly `t` (the last step is shortened to land on it).
-    fn advance_to(&mut self, t: f64) -> Result<(), Instability>;
+    /// Steps until the simulated time is exactly `t` (the last step is shortened to land on it),
+    /// or until `max_steps` steps are taken. Returns whether `t` was reached. The steps taken do
+    /// not depend on `max_steps`, so a run that is paused or stopped between calls follows the
+    /// same path as one that is not.
+    fn advance(&mut self, t: f64, max_steps: u64) -> Result<bool, Instability>;
+
+    /// Steps until the simulated time is exactly `t`.
+    fn advance_to(&mut self, t: f64) -> Result<(), Instability> {
+        while !self.advance(t, u64::MAX)? {}
+        Ok(())
+    }
     fn stats(&self) -> FrameStats;
     /// Depth d(x) = Σ_j (m_j/ρw) W(x − x_j, h_j) at the centres of `grid`, row 0 south.
     fn depth_field(&self, grid: &GridSpec) -> Vec<f64>;
+    /// Depth-weighted speed |v| at the centres of `grid` (0 where dry), for the dashboard map.
+    fn speed_field(&self, grid: &GridSpec) -> Vec<f64>;
     /// Depth at arbitrary local points (gauges).
     fn depth_at(&self, points: &[DVec2]) -> Vec<f64>;
     fn snapshot(&self) -> Snapshot;
+    /// The complete solver state, for checkpoints. Restoring it with [`Backend::load_state`] on a
+    /// backend built from the same scene continues the run exactly (bit for bit on the CPU).
+    fn save_state(&self) -> Vec<u8>;
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String>;
 }

@@ -49,6 +49,18 @@ pub struct RunArgs {
     /// Log lines instead of the dashboard.
     #[arg(long)]
     pub headless: bool,
+    /// Continue a stopped or killed run from its newest checkpoint.
+    #[arg(long, value_name = "RUN_DIR", conflicts_with = "scene")]
+    pub resume: Option<PathBuf>,
+    /// Checkpoint every N output frames (0: only by time and at a clean stop).
+    #[arg(long, default_value_t = 10)]
+    pub checkpoint_every: u64,
+    /// ... and at least every M minutes of wall time.
+    #[arg(long, default_value_t = 10.0)]
+    pub checkpoint_minutes: f64,
+    /// How many checkpoints to keep.
+    #[arg(long, default_value_t = 3)]
+    pub keep_checkpoints: usize,
 }
 
 #[derive(Debug, Subcommand)]
@@ -61,6 +73,9 @@ pub enum Command {
         #[command(flatten)]
         scene_args: SceneArgs,
     },
+    /// Attach the dashboard to a run started elsewhere (follows its stats stream and map);
+    /// without a terminal, prints its frames as log lines until it ends.
+    Watch { run_dir: PathBuf },
     /// Analytic benchmarks: error against run time, per spacing.
     Validate {
         /// Directory holding the validation scenes.

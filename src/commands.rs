@@ -5,10 +5,11 @@ use crate::cli::{BackendChoice, Cli, Command, RunArgs, SceneArgs};
 use crate::cpu::CpuBackend;
 use crate::error::{Error, Result};
 use crate::model::plan::Plan;
-use crate::run::{run, RunOptions};
+use crate::run::{run, Control, Event, RunOptions};
 use crate::scene::{Override, Scene};
 use std::io::IsTerminal;
 use std::path::Path;
+use std::sync::Arc;
 
 pub fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
@@ -22,9 +23,14 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             out: "out".into(),
             until: None,
             headless: false,
+            resume: None,
+            checkpoint_every: 10,
+            checkpoint_minutes: 10.0,
+            keep_checkpoints: 3,
         }),
         Some(Command::Run(a)) => cmd_run(a),
         Some(Command::Check { scene, scene_args }) => cmd_check(&scene, &scene_args),
+        Some(Command::Watch { run_dir }) => cmd_watch(&run_dir),
         Some(Command::Validate {
             scenes,
             backend,
@@ -69,7 +75,23 @@ pub fn make_backend(scene: &Scene, choice: BackendChoice) -> Result<Box<dyn Back
 }
 
 fn cmd_run(a: RunArgs) -> Result<()> {
-    let scene = load_scene(a.scene.as_deref(), &a.scene_args)?;
+    let (scene, resume, scene_dir) = match &a.resume {
+        Some(dir) => {
+            let (s, r, d) = crate::run::load_resume(dir)?;
+            (s, Some(r), d)
+        }
+        None => {
+            let dir = match &a.scene {
+                Some(p) => p.parent().map(Path::to_path_buf).unwrap_or_default(),
+                None => std::env::current_dir().unwrap_or_default(),
+            };
+            (
+                load_scene(a.scene.as_deref(), &a.scene_args)?,
+                None,
+                std::fs::canonicalize(&dir).unwrap_or(dir),
+            )
+        }
+    };
     if let Some(u) = a.until {
         if u.is_nan() || u <= 0.0 {
             return Err(Error::bad(format!(
@@ -77,38 +99,127 @@ fn cmd_run(a: RunArgs) -> Result<()> {
             )));
         }
     }
+    if a.checkpoint_minutes.is_nan() || a.checkpoint_minutes < 0.0 {
+        return Err(Error::bad(format!(
+            "--checkpoint-minutes {}: must be zero or positive",
+            a.checkpoint_minutes
+        )));
+    }
     let mut backend = make_backend(&scene, a.backend)?;
-    // The dashboard comes with the TUI work; until then a TTY gets the same log lines.
-    let _tty = std::io::stdout().is_terminal() && !a.headless;
-    let command = std::env::args().collect::<Vec<_>>().join(" ");
-    println!(
-        "freshet {}: scene '{}', backend {}, {} particles, until t = {} s",
-        env!("CARGO_PKG_VERSION"),
-        scene.name,
-        backend.name(),
-        backend.stats().active + backend.stats().airborne,
-        a.until
-            .unwrap_or(scene.spec.time.end)
-            .min(scene.spec.time.end)
-    );
-    let summary = run(
-        &scene,
-        backend.as_mut(),
-        &RunOptions {
-            out: a.out,
-            until: a.until,
-            log: true,
-            command,
-        },
-    )?;
-    println!(
-        "finished: t = {} s, {} steps in {:.2} s wall; run directory {}",
-        summary.last.t,
-        summary.last.step,
-        summary.wall_s,
-        summary.dir.display()
-    );
+    let tty = std::io::stdout().is_terminal() && std::io::stdin().is_terminal() && !a.headless;
+    let opts = RunOptions {
+        out: a.out.clone(),
+        until: a.until,
+        log: !tty,
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        scene_dir,
+        checkpoint_frames: a.checkpoint_every,
+        checkpoint_minutes: a.checkpoint_minutes,
+        keep_checkpoints: a.keep_checkpoints,
+    };
+    let control = Arc::new(Control::default());
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, control.stop.clone())
+            .map_err(|e| Error::run(format!("cannot install a signal handler: {e}")))?;
+    }
+    let summary = if tty {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let c = control.clone();
+        let solver = std::thread::Builder::new()
+            .name("solver".into())
+            .spawn(move || {
+                run(&scene, backend.as_mut(), &opts, &c, resume, &mut |e| {
+                    let _ = tx.send(e);
+                })
+            })
+            .map_err(|e| Error::run(format!("cannot start the solver thread: {e}")))?;
+        let ui = crate::dashboard::tui::dashboard(rx, Some(&control));
+        if ui.is_err() {
+            control.stop();
+        }
+        let summary = solver
+            .join()
+            .map_err(|_| Error::run("the solver thread panicked"))?;
+        ui?;
+        summary?
+    } else {
+        println!(
+            "freshet {}: scene '{}', backend {}, {} particles, until t = {} s{}",
+            env!("CARGO_PKG_VERSION"),
+            scene.name,
+            backend.name(),
+            backend.stats().active + backend.stats().airborne,
+            a.until
+                .unwrap_or(scene.spec.time.end)
+                .min(scene.spec.time.end),
+            if resume.is_some() { " (resumed)" } else { "" }
+        );
+        run(
+            &scene,
+            backend.as_mut(),
+            &opts,
+            &control,
+            resume,
+            &mut |_| {},
+        )?
+    };
+    match summary.status.as_str() {
+        "stopped" => println!(
+            "stopped at t = {} s, step {}; outputs and a checkpoint are in {}\nresume with: freshet run --resume {}",
+            summary.last.t,
+            summary.last.step,
+            summary.dir.display(),
+            summary.dir.display()
+        ),
+        _ => println!(
+            "finished: t = {} s, {} steps in {:.2} s wall; run directory {}",
+            summary.last.t,
+            summary.last.step,
+            summary.wall_s,
+            summary.dir.display()
+        ),
+    }
     Ok(())
+}
+
+fn cmd_watch(dir: &Path) -> Result<()> {
+    let mut w = crate::dashboard::watch::Watcher::new(dir)?;
+    let period = std::time::Duration::from_millis(200);
+    if std::io::stdout().is_terminal() && std::io::stdin().is_terminal() {
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || loop {
+            for e in w.poll() {
+                if tx.send(e).is_err() {
+                    return;
+                }
+            }
+            std::thread::sleep(period);
+        });
+        return crate::dashboard::tui::dashboard(rx, None);
+    }
+    loop {
+        for e in w.poll() {
+            match e {
+                Event::Started(h) => println!(
+                    "watching '{}' ({}) in {}",
+                    h.scene,
+                    h.backend,
+                    h.dir.display()
+                ),
+                Event::Frame(f) => println!("{}", crate::run::log_line(&f.stats)),
+                Event::Done {
+                    status, message, ..
+                } => {
+                    println!(
+                        "run {status}{}",
+                        message.map(|m| format!(": {m}")).unwrap_or_default()
+                    );
+                    return Ok(());
+                }
+            }
+        }
+        std::thread::sleep(period);
+    }
 }
 
 fn cmd_check(path: &Path, args: &SceneArgs) -> Result<()> {

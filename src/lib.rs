@@ -9,6 +9,7 @@ pub mod backend;
 pub mod cli;
 pub mod commands;
 pub mod cpu;
+pub mod dashboard;
 pub mod error;
 pub mod model;
 pub mod report;

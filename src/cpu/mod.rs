@@ -9,6 +9,7 @@ pub mod density;
 pub mod forces;
 pub mod grid;
 pub mod integrate;
+pub mod state;
 
 use crate::backend::{Backend, FrameStats, Instability, Snapshot};
 use crate::model::kernels::KernelKind;
@@ -90,6 +91,8 @@ pub struct CpuBackend {
     removed: u64,
     fixed_dt: Option<f64>,
     allow_substep: bool,
+    /// Cell size of the current sheet grid (kept so a restored state rebuilds the same grid).
+    cell: f64,
 }
 
 impl CpuBackend {
@@ -154,6 +157,7 @@ impl CpuBackend {
             removed: 0,
             fixed_dt: scene.spec.time.dt,
             allow_substep: scene.spec.time.substep,
+            cell: prm.h0 as f64,
         };
         b.place_initial_water(scene);
         b.rebuild_sheet();
@@ -272,7 +276,12 @@ impl CpuBackend {
             .filter(|&i| self.on_sheet(i))
             .map(|i| self.h[i])
             .fold(prm.h0 as f64, f64::max);
-        let cell = (1.25 * hmax_now).clamp(prm.h0 as f64, prm.h_max as f64);
+        self.cell = (1.25 * hmax_now).clamp(prm.h0 as f64, prm.h_max as f64);
+        self.rebuild_sheet_with(self.cell);
+    }
+
+    fn rebuild_sheet_with(&mut self, cell: f64) {
+        let prm = &self.prm;
         let (w, hh) = (prm.width as f64, prm.height as f64);
         let mut s = Sheet {
             pos: vec![],
@@ -420,6 +429,26 @@ impl CpuBackend {
             }
         });
         d / self.prm.water_density as f64
+    }
+
+    /// Σ m_j |v_j| W / Σ m_j W at a point: the speed of the water there.
+    fn speed_point(&self, p: DVec2) -> f64 {
+        let s = &self.sheet;
+        let k = self.prm.kernel_kind();
+        let (mut num, mut den) = (0.0, 0.0);
+        s.grid.for_each_near(p, |j| {
+            let r = p.distance(s.pos[j]);
+            if r < s.h[j] {
+                let w = s.mass[j] * k.w(r, s.h[j]);
+                num += w * s.vel[j].length();
+                den += w;
+            }
+        });
+        if den > self.prm.wet_depth as f64 * self.prm.water_density as f64 {
+            num / den
+        } else {
+            0.0
+        }
     }
 
     /// The largest stable step now: C · min h/(c + |v|), and a quarter of √(h/|a|).
@@ -668,8 +697,13 @@ impl Backend for CpuBackend {
         self.step
     }
 
-    fn advance_to(&mut self, target: f64) -> Result<(), Instability> {
+    fn advance(&mut self, target: f64, max_steps: u64) -> Result<bool, Instability> {
+        let mut taken = 0u64;
         while self.t < target - 1e-12 * target.max(1.0) {
+            if taken == max_steps {
+                return Ok(false);
+            }
+            taken += 1;
             let (stable, rate) = self.stable_dt();
             let remaining = target - self.t;
             let dt = match self.fixed_dt {
@@ -704,7 +738,7 @@ impl Backend for CpuBackend {
                 self.step_once(dt)?;
             }
         }
-        Ok(())
+        Ok(true)
     }
 
     fn stats(&self) -> FrameStats {
@@ -799,6 +833,120 @@ impl Backend for CpuBackend {
             .flat_map_iter(|j| (0..grid.nx).map(move |i| (i, j)))
             .map(|(i, j)| self.depth_point(grid.center(i, j)))
             .collect()
+    }
+
+    fn speed_field(&self, grid: &GridSpec) -> Vec<f64> {
+        (0..grid.ny)
+            .into_par_iter()
+            .flat_map_iter(|j| (0..grid.nx).map(move |i| (i, j)))
+            .map(|(i, j)| self.speed_point(grid.center(i, j)))
+            .collect()
+    }
+
+    fn save_state(&self) -> Vec<u8> {
+        let mut w = state::Writer(state::MAGIC.to_vec());
+        for v in [
+            self.t,
+            self.dt_last,
+            self.cfl_last,
+            self.vol_initial,
+            self.vol_in,
+            self.vol_out,
+            self.cell,
+        ] {
+            w.f64(v);
+        }
+        for v in [
+            self.step,
+            self.next_id as u64,
+            self.rng,
+            self.emitted,
+            self.removed,
+        ] {
+            w.u64(v);
+        }
+        w.f64s(&self.inflows.iter().map(|f| f.pending).collect::<Vec<_>>());
+        w.u32s(&self.id);
+        for v in [&self.pos, &self.prev, &self.vel, &self.acc] {
+            w.vec2s(v);
+        }
+        for v in [
+            &self.mass,
+            &self.rho,
+            &self.h,
+            &self.omega,
+            &self.z,
+            &self.vz,
+            &self.restraint,
+        ] {
+            w.f64s(v);
+        }
+        w.0
+    }
+
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
+        let mut r = state::Reader::new(bytes)?;
+        let mut f = [0.0; 7];
+        for v in f.iter_mut() {
+            *v = r.f64()?;
+        }
+        [
+            self.t,
+            self.dt_last,
+            self.cfl_last,
+            self.vol_initial,
+            self.vol_in,
+            self.vol_out,
+            self.cell,
+        ] = f;
+        self.step = r.u64()?;
+        self.next_id = r.u64()? as u32;
+        self.rng = r.u64()?;
+        self.emitted = r.u64()?;
+        self.removed = r.u64()?;
+        let pending = r.f64s()?;
+        if pending.len() != self.inflows.len() {
+            return Err(format!(
+                "checkpoint has {} inflows, the scene {}",
+                pending.len(),
+                self.inflows.len()
+            ));
+        }
+        for (f, p) in self.inflows.iter_mut().zip(pending) {
+            f.pending = p;
+        }
+        self.id = r.u32s()?;
+        self.pos = r.vec2s()?;
+        self.prev = r.vec2s()?;
+        self.vel = r.vec2s()?;
+        self.acc = r.vec2s()?;
+        self.mass = r.f64s()?;
+        self.rho = r.f64s()?;
+        self.h = r.f64s()?;
+        self.omega = r.f64s()?;
+        self.z = r.f64s()?;
+        self.vz = r.f64s()?;
+        self.restraint = r.f64s()?;
+        r.done()?;
+        let n = self.id.len();
+        let lens = [
+            self.pos.len(),
+            self.prev.len(),
+            self.vel.len(),
+            self.acc.len(),
+            self.mass.len(),
+            self.rho.len(),
+            self.h.len(),
+            self.omega.len(),
+            self.z.len(),
+            self.vz.len(),
+            self.restraint.len(),
+        ];
+        if lens.iter().any(|&l| l != n) {
+            return Err("checkpoint arrays disagree in length".into());
+        }
+        self.rebuild_sheet_with(self.cell);
+        Ok(())
     }
 
     fn depth_at(&self, points: &[DVec2]) -> Vec<f64> {

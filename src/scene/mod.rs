@@ -326,6 +326,7 @@ impl Scene {
             })?;
         }
         let name = spec.name.clone().unwrap_or_else(|| stem.to_string());
+        spec.name = Some(name.clone());
         resolve(spec, name, base, &ctx)
     }
 
