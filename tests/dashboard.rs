@@ -126,6 +126,11 @@ fn speed_map_paused_and_help() {
     app.update(Msg::Key(Key::Char('v')));
     assert_eq!(app.mode(), MapMode::Speed);
     app.update(Msg::Key(Key::Char('p')));
+    assert!(
+        render(&app, 100, 30).contains("[PAUSING]"),
+        "paused only once the solver says so"
+    );
+    app.solver_idle = true;
     app.update(Msg::Key(Key::Char('?')));
     check_snapshot(
         "dashboard_speed_paused_help_100x30.txt",

@@ -11,8 +11,10 @@ use freshet::model::plan::Plan;
 /// mean p99 speed over frames after the first.
 fn run_checked(file: &str, sets: &[&str], until: Option<f64>) -> (f64, f64) {
     let s = scene(file, sets);
+    let started = std::time::Instant::now();
     let mut b = CpuBackend::new(&s);
     let end = until.unwrap_or(s.spec.time.end).min(s.spec.time.end);
+    eprintln!("{file}: running to t = {end} s");
     let every = s.spec.time.output_every;
     let (mut spread, mut p99, mut n) = (0.0, 0.0, 0);
     let mut t = 0.0;
@@ -40,6 +42,11 @@ fn run_checked(file: &str, sets: &[&str], until: Option<f64>) -> (f64, f64) {
         p99 += st.p99_speed;
         n += 1;
     }
+    eprintln!(
+        "{file}: {} steps in {:.1} s",
+        b.steps(),
+        started.elapsed().as_secs_f64()
+    );
     (spread / n as f64, p99 / n as f64)
 }
 
@@ -68,9 +75,15 @@ fn every_shipped_scene_keeps_its_invariants() {
         );
     }
     for f in &files {
-        // The long lakes are covered in full by the analytic tests.
+        // The long lakes are covered in full by the analytic tests; the real flood is a long
+        // benchmark (its first 20 s here), and needs the shared data.
         let until = if f.starts_with("lake") {
             Some(10.0)
+        } else if f == "merewether.toml" {
+            if common::data_dir().is_none() {
+                continue;
+            }
+            Some(20.0)
         } else {
             None
         };

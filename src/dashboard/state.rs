@@ -70,6 +70,8 @@ pub struct App {
     pub map: Option<MapLayers>,
     pub mode: Option<MapMode>,
     pub paused: bool,
+    /// The solver has acknowledged the pause (it steps no more until resumed).
+    pub solver_idle: bool,
     pub help: bool,
     pub stopping: bool,
     /// Set when the run is over: (status, message).

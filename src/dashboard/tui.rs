@@ -50,6 +50,11 @@ fn event_loop(
         }
         // A signal (SIGINT, SIGTERM) stops the run like q does.
         if let Some(c) = control {
+            let idle = c.idle();
+            if idle != app.solver_idle {
+                app.solver_idle = idle;
+                dirty = true;
+            }
             if c.stopping() && !quitting {
                 quitting = true;
                 app.stopping = true;

@@ -87,7 +87,9 @@ fn header(f: &mut Frame, app: &App, area: Rect) {
     let state = match (&app.finished, app.stopping, app.paused) {
         (Some((st, _)), _, _) => st.to_uppercase(),
         (None, true, _) => "STOPPING".into(),
-        (None, false, true) => "PAUSED".into(),
+        (None, false, true) if app.solver_idle || app.watching => "PAUSED".into(),
+        (None, false, true) => "PAUSING".into(),
+        _ if app.scene.is_empty() => "STARTING".into(),
         _ if app.watching => "WATCHING".into(),
         _ => "RUNNING".into(),
     };

@@ -57,7 +57,10 @@ impl Default for RunOptions {
 #[derive(Debug, Default)]
 pub struct Control {
     pub stop: Arc<AtomicBool>,
+    /// Pause requested ...
     pub pause: AtomicBool,
+    /// ... and acknowledged: the loop is waiting and will not step until resumed.
+    pub idle: AtomicBool,
 }
 
 impl Control {
@@ -72,6 +75,10 @@ impl Control {
     }
     pub fn paused(&self) -> bool {
         self.pause.load(Ordering::SeqCst)
+    }
+    /// True once the loop has stopped stepping for a pause.
+    pub fn idle(&self) -> bool {
+        self.idle.load(Ordering::SeqCst)
     }
 }
 
@@ -365,9 +372,11 @@ pub fn run(
                 break 'frames;
             }
             if control.paused() {
+                control.idle.store(true, Ordering::SeqCst);
                 std::thread::sleep(Duration::from_millis(20));
                 continue;
             }
+            control.idle.store(false, Ordering::SeqCst);
             match backend.advance(t, 32) {
                 Ok(true) => break,
                 Ok(false) => {}
