@@ -234,34 +234,42 @@ pub fn all_cases(dir: &Path, mut progress: impl FnMut(&CaseResult)) -> Result<Ve
         ),
         &mut out,
     );
-    let s = load(dir, "thacker_radial.toml", &[])?;
-    let t = THACKER_RADIAL.period();
-    let o = sim(&s, t)?;
-    push(
-        case(
-            "thacker_radial",
-            &s,
-            &o,
-            "relative L1 depth at t = T",
-            thacker_l1(&o, t, false),
-            0.10,
-        ),
-        &mut out,
-    );
-    let s = load(dir, "thacker_planar.toml", &[])?;
-    let t = THACKER_PLANAR.period();
-    let o = sim(&s, t)?;
-    push(
-        case(
-            "thacker_planar",
-            &s,
-            &o,
-            "relative L1 depth at t = T",
-            thacker_l1(&o, t, true),
-            0.10,
-        ),
-        &mut out,
-    );
+    for (name, period, planar) in [
+        ("thacker_radial", THACKER_RADIAL.period(), false),
+        ("thacker_planar", THACKER_PLANAR.period(), true),
+    ] {
+        let s = load(dir, &format!("{name}.toml"), &[])?;
+        let o = sim(&s, period)?;
+        push(
+            case(
+                name,
+                &s,
+                &o,
+                "relative L1 depth at t = T",
+                thacker_l1(&o, period, planar),
+                0.10,
+            ),
+            &mut out,
+        );
+        if !planar {
+            // Later periods, reported (the acceptance limit is set at T).
+            for k in [2.0, 3.0] {
+                let o = sim(&s, k * period)?;
+                let metric = format!("relative L1 depth at t = {k}T");
+                push(
+                    case(
+                        name,
+                        &s,
+                        &o,
+                        &metric,
+                        thacker_l1(&o, k * period, planar),
+                        f64::INFINITY,
+                    ),
+                    &mut out,
+                );
+            }
+        }
+    }
     for (file, lim) in [("lake_immersed.toml", 1e-4), ("lake_emerged.toml", 1e-3)] {
         for bed in ["balanced", "analytic"] {
             let s = load(dir, file, &[&format!("model.bed=\"{bed}\"")])?;

@@ -283,18 +283,7 @@ impl CpuBackend {
     fn rebuild_sheet_with(&mut self, cell: f64) {
         let prm = &self.prm;
         let (w, hh) = (prm.width as f64, prm.height as f64);
-        let mut s = Sheet {
-            pos: vec![],
-            vel: vec![],
-            mass: vec![],
-            rho: vec![],
-            h: vec![],
-            omega: vec![],
-            src: vec![],
-            flip: vec![],
-            n_real: 0,
-            grid: empty_sheet(prm).grid,
-        };
+        let mut s = empty_sheet(prm);
         for i in 0..self.pos.len() {
             if self.on_sheet(i) {
                 s.src.push(i as u32);

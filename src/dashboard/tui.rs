@@ -8,7 +8,7 @@ use super::view::{draw, ViewOptions};
 use crate::error::{Error, Result};
 use crate::run::{Control, Event};
 use ratatui::crossterm::event::{self, Event as TermEvent, KeyCode, KeyEventKind, KeyModifiers};
-use std::sync::mpsc::Receiver;
+use std::sync::mpsc::{Receiver, TryRecvError};
 use std::time::{Duration, Instant};
 
 /// Redraw period: at most 10 Hz.
@@ -44,9 +44,25 @@ fn event_loop(
     let mut quitting = false;
     let io = |e: std::io::Error| Error::run(format!("terminal: {e}"));
     loop {
-        while let Ok(ev) = rx.try_recv() {
-            app.update(Msg::Run(ev));
-            dirty = true;
+        loop {
+            match rx.try_recv() {
+                Ok(ev) => {
+                    app.update(Msg::Run(ev));
+                    dirty = true;
+                }
+                Err(TryRecvError::Disconnected) => {
+                    // The solver ended without saying so (it panicked): show it, do not wait.
+                    if app.finished.is_none() {
+                        app.finished = Some((
+                            "failed".into(),
+                            Some("the solver thread ended without a result".into()),
+                        ));
+                        dirty = true;
+                    }
+                    break;
+                }
+                Err(TryRecvError::Empty) => break,
+            }
         }
         // A signal (SIGINT, SIGTERM) stops the run like q does.
         if let Some(c) = control {
