@@ -5,7 +5,8 @@ mod common;
 use common::scene;
 use freshet::model::analytic::Stoker;
 use freshet::validation::{
-    dam_break_l1, dam_of, front_position, simulate, thacker_l1, THACKER_PLANAR, THACKER_RADIAL,
+    dam_break_l1, dam_of, front_position, simulate, thacker_l1, Outcome, THACKER_PLANAR,
+    THACKER_RADIAL,
 };
 
 #[test]
@@ -108,4 +109,28 @@ fn lake_at_rest_emerged() {
         analytic > balanced,
         "analytic {analytic} vs balanced {balanced}"
     );
+}
+
+/// At T the exact solution is back at its start, so a run that did nothing would pass there. At
+/// T/2 the water is at the other extreme: the run must match it there, and the initial state
+/// must not.
+fn thacker_half_period(file: &str, period: f64, planar: bool) {
+    let s = scene(file, &["time.fields=[]"]);
+    let start: Outcome = simulate(&s, 1e-9).unwrap();
+    let half = simulate(&s, 0.5 * period).unwrap();
+    let e = thacker_l1(&half, 0.5 * period, planar);
+    let still = thacker_l1(&start, 0.5 * period, planar);
+    eprintln!("{file}: relative L1 at T/2 = {e:.5}; the initial state against T/2: {still:.5}");
+    assert!(e <= 0.10, "L1 at T/2 {e}");
+    assert!(still > 3.0 * e, "the motion matters: {still} vs {e}");
+}
+
+#[test]
+fn thacker_radial_at_half_period() {
+    thacker_half_period("thacker_radial.toml", THACKER_RADIAL.period(), false);
+}
+
+#[test]
+fn thacker_planar_at_half_period() {
+    thacker_half_period("thacker_planar.toml", THACKER_PLANAR.period(), true);
 }
