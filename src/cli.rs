@@ -76,6 +76,8 @@ pub enum Command {
     /// Attach the dashboard to a run started elsewhere (follows its stats stream and map);
     /// without a terminal, prints its frames as log lines until it ends.
     Watch { run_dir: PathBuf },
+    /// List the GPU adapters and say which one would be used (WGPU_BACKEND, WGPU_ADAPTER_NAME).
+    Adapters,
     /// Analytic benchmarks: error against run time, per spacing.
     Validate {
         /// Directory holding the validation scenes.

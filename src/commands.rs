@@ -31,6 +31,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Some(Command::Run(a)) => cmd_run(a),
         Some(Command::Check { scene, scene_args }) => cmd_check(&scene, &scene_args),
         Some(Command::Watch { run_dir }) => cmd_watch(&run_dir),
+        Some(Command::Adapters) => cmd_adapters(),
         Some(Command::Validate {
             scenes,
             backend,
@@ -178,6 +179,30 @@ fn cmd_run(a: RunArgs) -> Result<()> {
             summary.wall_s,
             summary.dir.display()
         ),
+    }
+    Ok(())
+}
+
+fn cmd_adapters() -> Result<()> {
+    let list = crate::gpu::context::adapters();
+    if list.is_empty() {
+        println!("no GPU adapter found (install a Vulkan driver, e.g. mesa-vulkan-drivers for lavapipe); runs use the CPU backend");
+        return Ok(());
+    }
+    for a in &list {
+        println!(
+            "{} {:<40} {:<8} {:<14} {}",
+            if a.chosen { "*" } else { " " },
+            a.name,
+            a.backend,
+            a.device_type,
+            a.driver
+        );
+    }
+    if !list.iter().any(|a| a.chosen) {
+        println!("WGPU_ADAPTER_NAME matches none of these");
+    } else {
+        println!("* = the adapter a GPU run would use (the GPU solver backend itself is not complete yet)");
     }
     Ok(())
 }

@@ -11,6 +11,7 @@ pub mod commands;
 pub mod cpu;
 pub mod dashboard;
 pub mod error;
+pub mod gpu;
 pub mod model;
 pub mod report;
 pub mod run;

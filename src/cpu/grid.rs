@@ -63,6 +63,18 @@ impl NeighbourGrid {
         self.cell
     }
 
+    /// (origin, cell, nx, ny, cell starts, items): the grid as the GPU passes bind it.
+    pub fn raw(&self) -> (DVec2, f64, usize, usize, &[u32], &[u32]) {
+        (
+            self.origin,
+            self.cell,
+            self.nx,
+            self.ny,
+            &self.start,
+            &self.items,
+        )
+    }
+
     /// Calls `f(j)` for every item in the 3 × 3 cells around `p`, in a fixed order.
     #[inline]
     pub fn for_each_near(&self, p: DVec2, mut f: impl FnMut(usize)) {

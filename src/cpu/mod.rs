@@ -962,6 +962,20 @@ impl CpuBackend {
             .map_or(0, |i| self.id[i])
     }
 
+    /// The neighbour set of the last step (for GPU parity tests).
+    pub fn sheet(&self) -> &Sheet {
+        &self.sheet
+    }
+
+    /// Smoothing lengths and densities per particle.
+    pub fn h_rho(&self) -> (&[f64], &[f64]) {
+        (&self.h, &self.rho)
+    }
+
+    pub fn params(&self) -> &SimParams {
+        &self.prm
+    }
+
     /// Boundary particles (for tests and `check`).
     pub fn boundary_count(&self) -> usize {
         self.bnd.pos.len()
