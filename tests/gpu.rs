@@ -117,3 +117,151 @@ fn density_pass_matches_the_cpu_backend() {
         assert!(drho < 1e-4 && dh < 1e-4, "{file}: Δρ {drho}, Δh {dh}");
     }
 }
+
+/// The GPU counting sort: every particle exactly once, in the cell of its position, starts
+/// ascending to n; and the density pass over the GPU's own grid still matches the CPU.
+#[test]
+fn sort_pass_builds_a_valid_grid_that_density_agrees_with() {
+    let Some(ctx) = context() else { return };
+    use freshet::gpu::sort::SortPass;
+    let sort = SortPass::new(&ctx).unwrap();
+    for (file, sets, t) in [
+        ("thacker_radial.toml", vec![], 0.5),
+        ("default.toml", vec!["model.restraint.enabled=false"], 3.0),
+        ("ritter.toml", vec!["particles.spacing=0.02"], 1.0),
+    ] {
+        let s = common::scene(file, &sets);
+        let mut b = CpuBackend::new(&s);
+        b.advance_to(t).unwrap();
+        let prm = *b.params();
+        let sheet = b.sheet();
+        let (origin, cell, nx, ny, _, _) = sheet.grid.raw();
+        let pos: Vec<[f32; 2]> = sheet.pos.iter().map(|p| [p.x as f32, p.y as f32]).collect();
+        let g = sort
+            .run_once(
+                &ctx,
+                &pos,
+                [origin.x as f32, origin.y as f32],
+                cell as f32,
+                nx as u32,
+                ny as u32,
+            )
+            .unwrap();
+        let n = pos.len();
+        assert_eq!(g.cell_start.len(), nx * ny + 1);
+        assert_eq!(g.cell_start[0], 0);
+        assert_eq!(
+            *g.cell_start.last().unwrap() as usize,
+            n,
+            "{file}: every particle is in a cell"
+        );
+        assert!(g.cell_start.windows(2).all(|w| w[0] <= w[1]));
+        let mut seen = vec![false; n];
+        for c in 0..nx * ny {
+            let (ci, cj) = ((c % nx) as f64, (c / nx) as f64);
+            for &k in &g.cell_items[g.cell_start[c] as usize..g.cell_start[c + 1] as usize] {
+                assert!(!seen[k as usize], "{file}: particle {k} twice");
+                seen[k as usize] = true;
+                let p = sheet.pos[k as usize] - origin;
+                let tol = 1e-5 * cell;
+                let inside = |v: f64, i: f64, last: bool| {
+                    (i == 0.0 || v >= i * cell - tol) && (last || v <= (i + 1.0) * cell + tol)
+                };
+                assert!(
+                    inside(p.x, ci, ci as usize == nx - 1)
+                        && inside(p.y, cj, cj as usize == ny - 1),
+                    "{file}: particle {k} at {p:?} filed in cell ({ci}, {cj})"
+                );
+            }
+        }
+        assert!(seen.iter().all(|&s| s));
+        // Density over the GPU's grid.
+        let (h, rho) = b.h_rho();
+        let nr = sheet.n_real;
+        let input = DensityInput {
+            params: DensityParams {
+                n: nr as u32,
+                nx: nx as u32,
+                ny: ny as u32,
+                smoothing: prm.smoothing,
+                origin: [origin.x as f32, origin.y as f32],
+                cell: cell as f32,
+                kappa: prm.kappa,
+                h_min: prm.h_min,
+                h_max: prm.h_max,
+                tol: prm.newton_tol,
+                iters: prm.newton_iters,
+            },
+            pos: pos.clone(),
+            mass: sheet.mass.iter().map(|&m| m as f32).collect(),
+            cell_start: g.cell_start.clone(),
+            cell_items: g.cell_items.clone(),
+            h_prev: (0..nr).map(|k| h[sheet.src[k] as usize] as f32).collect(),
+        };
+        let (rho_gpu, _) = DensityPass::new(&ctx)
+            .unwrap()
+            .run_once(&ctx, &input)
+            .unwrap();
+        let empty = Boundary {
+            pos: vec![],
+            volume: vec![],
+            grid: None,
+        };
+        let worst = (0..nr)
+            .map(|k| {
+                let i = sheet.src[k] as usize;
+                let q = density::Query {
+                    pos: sheet.pos[k],
+                    mass: sheet.mass[k],
+                    h_prev: h[i],
+                    rho_prev: rho[i],
+                    h_cap: cell,
+                };
+                let cpu = density::density(&q, &prm, sheet, &empty);
+                (rho_gpu[k] as f64 - cpu.rho).abs() / cpu.rho
+            })
+            .fold(0.0, f64::max);
+        eprintln!("{file}: GPU sort of {n} particles into {} cells; density over it: max relative |Δρ| = {worst:.2e}", nx * ny);
+        assert!(worst < 1e-4, "{file}: {worst}");
+    }
+}
+
+/// A grid of 160 000 cells (626 scan blocks, so the block totals need several chunks): the GPU's
+/// cell starts equal the CPU grid's exactly. Points sit away from cell edges, where f32 and f64
+/// could file them differently.
+#[test]
+fn sort_pass_scans_large_grids_exactly() {
+    let Some(ctx) = context() else { return };
+    use freshet::cpu::grid::NeighbourGrid;
+    use glam::DVec2;
+    let (nx, ny, cell) = (400usize, 400usize, 0.5f64);
+    let mut state = 11u64;
+    let pts: Vec<DVec2> = (0..50_000)
+        .map(|_| {
+            let i = (freshet::model::rng::uniform(&mut state) * nx as f64).floor();
+            let j = (freshet::model::rng::uniform(&mut state) * ny as f64).floor();
+            let (u, v) = (
+                0.1 + 0.8 * freshet::model::rng::uniform(&mut state),
+                0.1 + 0.8 * freshet::model::rng::uniform(&mut state),
+            );
+            DVec2::new((i + u) * cell, (j + v) * cell)
+        })
+        .collect();
+    let cpu = NeighbourGrid::build(
+        &pts,
+        cell,
+        DVec2::ZERO,
+        DVec2::new(nx as f64 * cell, ny as f64 * cell),
+    );
+    let (_, _, cnx, cny, start, _) = cpu.raw();
+    assert_eq!((cnx, cny), (nx, ny));
+    let pos: Vec<[f32; 2]> = pts.iter().map(|p| [p.x as f32, p.y as f32]).collect();
+    let g = freshet::gpu::sort::SortPass::new(&ctx)
+        .unwrap()
+        .run_once(&ctx, &pos, [0.0, 0.0], cell as f32, nx as u32, ny as u32)
+        .unwrap();
+    assert_eq!(g.cell_start, start, "cell starts differ from the CPU's");
+    let mut items = g.cell_items.clone();
+    items.sort();
+    assert!(items.iter().enumerate().all(|(k, &v)| v as usize == k));
+}
