@@ -265,3 +265,138 @@ fn sort_pass_scans_large_grids_exactly() {
     items.sort();
     assert!(items.iter().enumerate().all(|(k, &v)| v as usize == k));
 }
+
+/// The forces pass against `cpu::forces::acceleration`, for every pressure, bed and viscosity
+/// option, on flat, bowl, ridge and noisy terrain. The error is measured against the largest
+/// acceleration of the scene (interior particles sum near-cancelling terms, so a per-particle
+/// relative error is meaningless there).
+#[test]
+fn forces_pass_matches_the_cpu_backend() {
+    let Some(ctx) = context() else { return };
+    use freshet::cpu::forces;
+    use freshet::gpu::forces::{ForcesInput, ForcesParams, ForcesPass};
+    let pass = ForcesPass::new(&ctx).unwrap();
+    let cases: Vec<(&str, Vec<&str>, f64)> = vec![
+        ("ritter.toml", vec!["particles.spacing=0.02"], 2.0),
+        ("thacker_radial.toml", vec![], 0.5),
+        ("lake_emerged.toml", vec![], 1.0),
+        ("lake_immersed.toml", vec!["model.bed=\"analytic\""], 1.0),
+        ("default.toml", vec!["model.restraint.enabled=false"], 3.0),
+        (
+            "noisy_restraint.toml",
+            vec!["model.restraint.enabled=false"],
+            3.0,
+        ),
+        (
+            "default.toml",
+            vec![
+                "model.restraint.enabled=false",
+                "model.viscosity=\"lax_friedrichs\"",
+            ],
+            3.0,
+        ),
+        (
+            "default.toml",
+            vec![
+                "model.restraint.enabled=false",
+                "model.viscosity=\"paper\"",
+                "model.pressure=\"gas\"",
+                "model.kernel=\"paper\"",
+                "model.smoothing=\"paper\"",
+            ],
+            3.0,
+        ),
+    ];
+    for (file, sets, t) in cases {
+        let s = common::scene(file, &sets);
+        let mut b = CpuBackend::new(&s);
+        b.advance_to(t).unwrap();
+        let prm = *b.params();
+        let sheet = b.sheet();
+        let (origin, cell, nx, ny, start, items) = sheet.grid.raw();
+        let hf = &s.terrain;
+        let input = ForcesInput {
+            params: ForcesParams {
+                n: sheet.n_real as u32,
+                nx: nx as u32,
+                ny: ny as u32,
+                kernel: prm.kernel,
+                origin: [origin.x as f32, origin.y as f32],
+                cell: cell as f32,
+                gravity: prm.gravity,
+                water_density: prm.water_density,
+                alpha: prm.alpha_visc,
+                mu: prm.mu,
+                gas_k: prm.gas_k,
+                gas_rho0: prm.gas_rho0,
+                pressure: prm.pressure,
+                bed: prm.bed,
+                viscosity: prm.viscosity,
+                tnx: hf.nx as u32,
+                tny: hf.ny as u32,
+                tdx: hf.dx as f32,
+                tdy: hf.dy as f32,
+            },
+            pv: (0..sheet.pos.len())
+                .map(|k| {
+                    [
+                        sheet.pos[k].x as f32,
+                        sheet.pos[k].y as f32,
+                        sheet.vel[k].x as f32,
+                        sheet.vel[k].y as f32,
+                    ]
+                })
+                .collect(),
+            mrho: (0..sheet.pos.len())
+                .map(|k| {
+                    [
+                        sheet.mass[k] as f32,
+                        sheet.rho[k] as f32,
+                        sheet.h[k] as f32,
+                        sheet.omega[k] as f32,
+                    ]
+                })
+                .collect(),
+            cell_start: start.to_vec(),
+            cell_items: items.to_vec(),
+            terrain: hf.z.iter().map(|&z| z as f32).collect(),
+        };
+        let gpu = pass.run_once(&ctx, &input).unwrap();
+        let sheet = b.sheet();
+        let empty = Boundary {
+            pos: vec![],
+            volume: vec![],
+            grid: None,
+        };
+        let (mut worst, mut scale) = (0.0f64, 0.0f64);
+        for (k, g) in gpu.iter().enumerate().take(sheet.n_real) {
+            let me = forces::Me {
+                sheet_index: k,
+                pos: sheet.pos[k],
+                vel: sheet.vel[k],
+                rho: sheet.rho[k],
+                h: sheet.h[k],
+                omega: sheet.omega[k],
+            };
+            let a = forces::acceleration(&me, &prm, sheet, &empty, hf);
+            let d = glam::DVec2::new(g[0] as f64, g[1] as f64) - a;
+            worst = worst.max(d.length());
+            scale = scale.max(a.length());
+        }
+        eprintln!("{file} {sets:?}: {} particles, max |Δa| = {worst:.3e} m/s² of max |a| = {scale:.3e} ({:.1e})", sheet.n_real, worst / scale);
+        // In still, deep water the net acceleration is a near-cancelling sum of neighbour terms of
+        // size g·d/h each, and f32 positions (≈ 1.5e-6 m resolution on a 25 m domain) leave an
+        // error relative to that term size, not to the net result. So the bound is 0.1 % of the
+        // larger of the two scales.
+        let dmax = sheet.rho.iter().fold(0.0f64, |a, &r| a.max(r)) / prm.water_density as f64;
+        let term = prm.gravity as f64 * dmax / prm.h0 as f64;
+        eprintln!(
+            "   pressure-term scale g·d/h0 = {term:.3e} m/s²: |Δa| is {:.1e} of it",
+            worst / term
+        );
+        assert!(
+            worst <= 1e-3 * scale.max(term),
+            "{file} {sets:?}: {worst} vs {scale}, term {term}"
+        );
+    }
+}
