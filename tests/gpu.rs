@@ -39,23 +39,14 @@ fn context() -> Option<GpuContext> {
     }
 }
 
-/// ρ and h from the GPU density pass and from the CPU twin, for the real particles of `file`
-/// after `t` seconds. Returns the largest relative differences.
-fn parity(ctx: &GpuContext, file: &str, sets: &[&str], t: f64) -> (f64, f64, usize) {
-    let s = common::scene(file, sets);
-    let mut b = CpuBackend::new(&s);
-    b.advance_to(t).unwrap();
-    let prm = *b.params();
+/// The density pass's input for the CPU backend's current sheet, over the given grid.
+fn density_input(b: &CpuBackend, cell_start: &[u32], cell_items: &[u32]) -> DensityInput {
+    let prm = b.params();
     let sheet = b.sheet();
-    let (h, rho) = b.h_rho();
-    let (origin, cell, nx, ny, start, items) = sheet.grid.raw();
+    let (h, _) = b.h_rho();
+    let (origin, cell, nx, ny, _, _) = sheet.grid.raw();
     let n = sheet.n_real;
-    let empty = Boundary {
-        pos: vec![],
-        volume: vec![],
-        grid: None,
-    };
-    let input = DensityInput {
+    DensityInput {
         params: DensityParams {
             n: n as u32,
             nx: nx as u32,
@@ -71,29 +62,54 @@ fn parity(ctx: &GpuContext, file: &str, sets: &[&str], t: f64) -> (f64, f64, usi
         },
         pos: sheet.pos.iter().map(|p| [p.x as f32, p.y as f32]).collect(),
         mass: sheet.mass.iter().map(|&m| m as f32).collect(),
-        cell_start: start.to_vec(),
-        cell_items: items.to_vec(),
+        cell_start: cell_start.to_vec(),
+        cell_items: cell_items.to_vec(),
         h_prev: (0..n).map(|k| h[sheet.src[k] as usize] as f32).collect(),
+    }
+}
+
+/// The CPU twin's density pass over the same sheet, without boundary particles.
+fn cpu_density(b: &CpuBackend) -> Vec<density::DensityOut> {
+    let prm = b.params();
+    let sheet = b.sheet();
+    let (h, rho) = b.h_rho();
+    let empty = Boundary {
+        pos: vec![],
+        volume: vec![],
+        grid: None,
     };
+    (0..sheet.n_real)
+        .map(|k| {
+            let i = sheet.src[k] as usize;
+            let q = density::Query {
+                pos: sheet.pos[k],
+                mass: sheet.mass[k],
+                h_prev: h[i],
+                rho_prev: rho[i],
+                h_cap: sheet.grid.cell_size(),
+            };
+            density::density(&q, prm, sheet, &empty)
+        })
+        .collect()
+}
+
+/// ρ and h from the GPU density pass and from the CPU twin, for the real particles of `file`
+/// after `t` seconds. Returns the largest relative differences.
+fn parity(ctx: &GpuContext, file: &str, sets: &[&str], t: f64) -> (f64, f64, usize) {
+    let s = common::scene(file, sets);
+    let mut b = CpuBackend::new(&s);
+    b.advance_to(t).unwrap();
+    let (_, _, _, _, start, items) = b.sheet().grid.raw();
     let (rho_gpu, h_gpu) = DensityPass::new(ctx)
         .unwrap()
-        .run_once(ctx, &input)
+        .run_once(ctx, &density_input(&b, start, items))
         .unwrap();
     let (mut drho, mut dh) = (0.0f64, 0.0f64);
-    for k in 0..n {
-        let i = sheet.src[k] as usize;
-        let q = density::Query {
-            pos: sheet.pos[k],
-            mass: sheet.mass[k],
-            h_prev: h[i],
-            rho_prev: rho[i],
-            h_cap: cell,
-        };
-        let cpu = density::density(&q, &prm, sheet, &empty);
+    for (k, cpu) in cpu_density(&b).iter().enumerate() {
         drho = drho.max((rho_gpu[k] as f64 - cpu.rho).abs() / cpu.rho);
         dh = dh.max((h_gpu[k] as f64 - cpu.h).abs() / cpu.h);
     }
-    (drho, dh, n)
+    (drho, dh, b.sheet().n_real)
 }
 
 #[test]
@@ -133,7 +149,6 @@ fn sort_pass_builds_a_valid_grid_that_density_agrees_with() {
         let s = common::scene(file, &sets);
         let mut b = CpuBackend::new(&s);
         b.advance_to(t).unwrap();
-        let prm = *b.params();
         let sheet = b.sheet();
         let (origin, cell, nx, ny, _, _) = sheet.grid.raw();
         let pos: Vec<[f32; 2]> = sheet.pos.iter().map(|p| [p.x as f32, p.y as f32]).collect();
@@ -176,50 +191,15 @@ fn sort_pass_builds_a_valid_grid_that_density_agrees_with() {
         }
         assert!(seen.iter().all(|&s| s));
         // Density over the GPU's grid.
-        let (h, rho) = b.h_rho();
-        let nr = sheet.n_real;
-        let input = DensityInput {
-            params: DensityParams {
-                n: nr as u32,
-                nx: nx as u32,
-                ny: ny as u32,
-                smoothing: prm.smoothing,
-                origin: [origin.x as f32, origin.y as f32],
-                cell: cell as f32,
-                kappa: prm.kappa,
-                h_min: prm.h_min,
-                h_max: prm.h_max,
-                tol: prm.newton_tol,
-                iters: prm.newton_iters,
-            },
-            pos: pos.clone(),
-            mass: sheet.mass.iter().map(|&m| m as f32).collect(),
-            cell_start: g.cell_start.clone(),
-            cell_items: g.cell_items.clone(),
-            h_prev: (0..nr).map(|k| h[sheet.src[k] as usize] as f32).collect(),
-        };
+        let input = density_input(&b, &g.cell_start, &g.cell_items);
         let (rho_gpu, _) = DensityPass::new(&ctx)
             .unwrap()
             .run_once(&ctx, &input)
             .unwrap();
-        let empty = Boundary {
-            pos: vec![],
-            volume: vec![],
-            grid: None,
-        };
-        let worst = (0..nr)
-            .map(|k| {
-                let i = sheet.src[k] as usize;
-                let q = density::Query {
-                    pos: sheet.pos[k],
-                    mass: sheet.mass[k],
-                    h_prev: h[i],
-                    rho_prev: rho[i],
-                    h_cap: cell,
-                };
-                let cpu = density::density(&q, &prm, sheet, &empty);
-                (rho_gpu[k] as f64 - cpu.rho).abs() / cpu.rho
-            })
+        let worst = cpu_density(&b)
+            .iter()
+            .enumerate()
+            .map(|(k, cpu)| (rho_gpu[k] as f64 - cpu.rho).abs() / cpu.rho)
             .fold(0.0, f64::max);
         eprintln!("{file}: GPU sort of {n} particles into {} cells; density over it: max relative |Δρ| = {worst:.2e}", nx * ny);
         assert!(worst < 1e-4, "{file}: {worst}");
