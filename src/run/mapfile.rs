@@ -24,21 +24,23 @@ const MAGIC: &[u8; 8] = b"FRDEPTH1";
 pub fn coarse_grid(scene: &Scene, max_cells: usize) -> GridSpec {
     let (w, h) = (scene.terrain.width(), scene.terrain.height());
     let cell = (w.max(h) / max_cells as f64).max(scene.terrain.dx.min(scene.terrain.dy));
-    let (nx, ny) = (
-        ((w / cell).round() as usize).max(1),
-        ((h / cell).round() as usize).max(1),
-    );
-    GridSpec {
-        nx,
-        ny,
-        dx: w / nx as f64,
-        dy: h / ny as f64,
-        origin: scene.terrain.origin,
+    GridSpec::covering(w, h, cell, scene.terrain.origin)
+}
+
+/// The terrain height at the centres of `grid` (it does not change during a run: sample once).
+pub fn terrain_layer(scene: &Scene, grid: &GridSpec) -> Vec<f32> {
+    let mut terrain = Vec::with_capacity(grid.nx * grid.ny);
+    for j in 0..grid.ny {
+        for i in 0..grid.nx {
+            terrain.push(scene.terrain.height_at(grid.center(i, j)) as f32);
+        }
     }
+    terrain
 }
 
 impl MapLayers {
-    pub fn sample(scene: &Scene, backend: &dyn Backend, grid: &GridSpec) -> MapLayers {
+    /// The depth and speed maps now, with the run's terrain layer from [`terrain_layer`].
+    pub fn sample(backend: &dyn Backend, grid: &GridSpec, terrain: &[f32]) -> MapLayers {
         let depth = backend
             .depth_field(grid)
             .into_iter()
@@ -49,12 +51,6 @@ impl MapLayers {
             .into_iter()
             .map(|v| v as f32)
             .collect();
-        let mut terrain = Vec::with_capacity(grid.nx * grid.ny);
-        for j in 0..grid.ny {
-            for i in 0..grid.nx {
-                terrain.push(scene.terrain.height_at(grid.center(i, j)) as f32);
-            }
-        }
         MapLayers {
             nx: grid.nx,
             ny: grid.ny,
@@ -62,7 +58,7 @@ impl MapLayers {
             step: backend.steps(),
             depth,
             speed,
-            terrain,
+            terrain: terrain.to_vec(),
         }
     }
 

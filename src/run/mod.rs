@@ -331,6 +331,7 @@ pub fn run(
         std::fs::create_dir_all(&fields_dir).map_err(|e| Error::output_io(&fields_dir, e))?;
     }
     let coarse: GridSpec = mapfile::coarse_grid(scene, 256);
+    let coarse_terrain = mapfile::terrain_layer(scene, &coarse);
     let all_targets = targets(scene, end);
 
     let t0 = Instant::now();
@@ -428,7 +429,7 @@ pub fn run(
         line["steps_per_s"] = json!(steps_per_s);
         line["wall_s"] = json!(wall);
         stats.line(&line.to_string())?;
-        let map = MapLayers::sample(scene, backend, &coarse);
+        let map = MapLayers::sample(backend, &coarse, &coarse_terrain);
         write_atomic(&dir.join("depth.bin"), &map.to_bytes())?;
         if opts.log {
             println!("{}", log_line(&s));

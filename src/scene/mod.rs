@@ -260,6 +260,21 @@ pub struct GridSpec {
 }
 
 impl GridSpec {
+    /// Square-ish cells of about `cell` metres covering a `w × h` extent exactly.
+    pub fn covering(w: f64, h: f64, cell: f64, origin: DVec2) -> GridSpec {
+        let (nx, ny) = (
+            ((w / cell).round() as usize).max(1),
+            ((h / cell).round() as usize).max(1),
+        );
+        GridSpec {
+            nx,
+            ny,
+            dx: w / nx as f64,
+            dy: h / ny as f64,
+            origin,
+        }
+    }
+
     pub fn center(&self, i: usize, j: usize) -> DVec2 {
         DVec2::new((i as f64 + 0.5) * self.dx, (j as f64 + 0.5) * self.dy)
     }
@@ -808,17 +823,7 @@ fn resolve(spec: SceneSpec, name: String, base: &Path, ctx: &Ctx) -> Result<Scen
         },
         Some(c) => {
             pos(c, "output.field_cell")?;
-            let (nx, ny) = (
-                ((w / c).round() as usize).max(1),
-                ((h / c).round() as usize).max(1),
-            );
-            GridSpec {
-                nx,
-                ny,
-                dx: w / nx as f64,
-                dy: h / ny as f64,
-                origin,
-            }
+            GridSpec::covering(w, h, c, origin)
         }
     };
 
