@@ -1,106 +1,117 @@
-// Density and smoothing length (DESIGN §4): ρ_i = Σ_j m_j W(x_ij, h_i) with the Wendland C2 kernel,
-// h fixed or solved with ρ by Newton's method (h = κ (m/ρ)^½). Twin of src/cpu/density.rs.
-// Neighbours come from a uniform grid whose cells are at least as large as every h.
+// Density and smoothing length (paper eqs 4, 10, 16; DESIGN §4), the twin of
+// src/cpu/density.rs: ρ_i = Σ_j m_j W(x_ij, h_i) over the sheet and its mirror images, with
+// boundary particles as in the CPU backend (ρ = Σ m W / (1 − Σ V W) for swe, + ρ0 Σ V W for gas);
+// h fixed, from eq 10, or solved with ρ by Newton's method. Falling water is skipped here.
 
-struct Params {
-    n: u32,
-    nx: u32,
-    ny: u32,
-    // 0 fixed, 2 newton
-    smoothing: u32,
-    origin: vec2<f32>,
-    cell: f32,
-    kappa: f32,
-    h_min: f32,
-    h_max: f32,
-    tol: f32,
-    iters: u32,
-}
-
-@group(0) @binding(0) var<uniform> prm: Params;
-@group(0) @binding(1) var<storage, read> pos: array<vec2<f32>>;
-@group(0) @binding(2) var<storage, read> mass: array<f32>;
-@group(0) @binding(3) var<storage, read> cell_start: array<u32>;
-@group(0) @binding(4) var<storage, read> cell_items: array<u32>;
-@group(0) @binding(5) var<storage, read> h_prev: array<f32>;
-@group(0) @binding(6) var<storage, read_write> h_out: array<f32>;
-@group(0) @binding(7) var<storage, read_write> rho_out: array<f32>;
-
-const PI: f32 = 3.14159265358979;
-
-fn kernel_w(r: f32, h: f32) -> f32 {
-    if (r >= h) {
-        return 0.0;
-    }
-    let q = r / h;
-    let a = 1.0 - q;
-    return 7.0 / (PI * h * h) * a * a * a * a * (1.0 + 4.0 * q);
-}
-
-fn kernel_dw_dh(r: f32, h: f32) -> f32 {
-    if (r >= h) {
-        return 0.0;
-    }
-    let q = r / h;
-    let a = 1.0 - q;
-    let f = a * a * a * a * (1.0 + 4.0 * q);
-    let fq = -20.0 * q * a * a * a;
-    return -7.0 / (PI * h * h * h) * (2.0 * f + q * fq);
-}
-
-// (ρ(h), ∂ρ/∂h) at x over the 3 × 3 cells around it.
-fn sums(x: vec2<f32>, h: f32) -> vec2<f32> {
-    let c = vec2<i32>(floor((x - prm.origin) / prm.cell));
-    let ci = clamp(c.x, 0, i32(prm.nx) - 1);
-    let cj = clamp(c.y, 0, i32(prm.ny) - 1);
-    var rho = 0.0;
-    var drho = 0.0;
-    for (var jj = max(cj - 1, 0); jj <= min(cj + 1, i32(prm.ny) - 1); jj++) {
-        let row = u32(jj) * prm.nx;
-        let a = u32(max(ci - 1, 0));
-        let b = u32(min(ci + 1, i32(prm.nx) - 1));
-        for (var k = cell_start[row + a]; k < cell_start[row + b + 1u]; k++) {
-            let j = cell_items[k];
-            let r = distance(x, pos[j]);
-            if (r < h) {
-                rho += mass[j] * kernel_w(r, h);
-                drho += mass[j] * kernel_dw_dh(r, h);
+// (Σ m_j W, Σ m_j ∂W/∂h, Σ V_k W, Σ V_k ∂W/∂h) at x for support h.
+fn sums(x: vec2<f32>, h: f32) -> vec4<f32> {
+    var s = vec4<f32>(0.0);
+    for (var e = 0u; e < n_images(); e++) {
+        let im = image(e, x, ctl.cell);
+        if (im.x == 0.0) {
+            continue;
+        }
+        let q = im.xy * x + im.zw;
+        let c = cell_of(q);
+        for (var dy = -1; dy <= 1; dy++) {
+            let span = row_span(c.x, c.y + dy);
+            for (var j = span.x; j < span.y; j++) {
+                let r = distance(q, pv[j].xy);
+                if (r < h) {
+                    let m = mr[j].x;
+                    s.x += m * kernel_w(r, h);
+                    s.y += m * kernel_dw_dh(r, h);
+                }
             }
         }
+    }
+    if (BOUNDARY) {
+        s = vec4<f32>(s.xy, boundary_sums(x, h));
+    }
+    return s;
+}
+
+// (Σ V_k W, Σ V_k ∂W/∂h) over boundary particles.
+fn boundary_sums(x: vec2<f32>, h: f32) -> vec2<f32> {
+    var s = vec2<f32>(0.0);
+    for (var dy = -1; dy <= 1; dy++) {
+        let span = bnd_span(x, dy);
+        for (var k = span.x; k < span.y; k++) {
+            let b = bnd[k];
+            let r = distance(x, b.xy);
+            if (r < h) {
+                s.x += b.z * kernel_w(r, h);
+                s.y += b.z * kernel_dw_dh(r, h);
+            }
+        }
+    }
+    return s;
+}
+
+// ρ(h) and ∂ρ/∂h, boundaries included.
+fn rho_of_h(x: vec2<f32>, h: f32) -> vec2<f32> {
+    let s = sums(x, h);
+    if (!BOUNDARY) {
+        return s.xy;
+    }
+    if (PRESSURE == 1u) {
+        return vec2<f32>(s.x + prm.gas_rho0 * s.z, s.y + prm.gas_rho0 * s.w);
+    }
+    let den = max(1.0 - s.z, 0.25);
+    let rho = s.x / den;
+    var drho = s.y / den;
+    if (1.0 - s.z > 0.25) {
+        drho = (s.y * den + s.x * s.w) / (den * den);
     }
     return vec2<f32>(rho, drho);
 }
 
 @compute @workgroup_size(64)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let i = gid.x;
-    if (i >= prm.n) {
+fn density(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear(gid, nwg);
+    if (ctl.running == 0u || i >= ctl.n_sheet) {
         return;
     }
-    let x = pos[i];
-    let m = mass[i];
-    let h_hi = min(prm.h_max, prm.cell);
-    var h = clamp(h_prev[i], prm.h_min, h_hi);
-    var s = sums(x, h);
-    if (prm.smoothing == 2u) {
+    let x = pv[i].xy;
+    let m = mr[i].x;
+    let h_lo = prm.h_min;
+    let h_hi = min(prm.h_max, ctl.cell);
+    var h = min(prm.h0, ctl.cell);
+    var omega = 1.0;
+    var rd = vec2<f32>(0.0);
+    if (SMOOTHING == 0u) {
+        rd = rho_of_h(x, h);
+    } else if (SMOOTHING == 1u) {
+        h = clamp(prm.kappa * sqrt(m / max(mr[i].y, 1e-12)), h_lo, h_hi);
+        rd = rho_of_h(x, h);
+    } else {
         let k2 = prm.kappa * prm.kappa;
-        for (var it = 0u; it < max(prm.iters, 1u); it++) {
+        h = clamp(mr[i].z, h_lo, h_hi);
+        rd = rho_of_h(x, h);
+        for (var it = 0u; it < max(prm.newton_iters, 1u); it++) {
             let target_rho = m * k2 / (h * h);
-            let f = s.x - target_rho;
-            let df = s.y + 2.0 * target_rho / h;
+            let f = rd.x - target_rho;
+            let df = rd.y + 2.0 * target_rho / h;
             var hn = h;
-            if (df != 0.0) {
+            if (abs(df) > 0.0) {
                 hn = h - f / df;
             }
-            hn = clamp(clamp(hn, 0.5 * h, 1.5 * h), prm.h_min, h_hi);
-            let done = abs((hn - h) / h) < prm.tol;
+            hn = clamp(clamp(hn, 0.5 * h, 1.5 * h), h_lo, h_hi);
+            let done = abs((hn - h) / h) < prm.newton_tol;
             h = hn;
-            s = sums(x, h);
+            rd = rho_of_h(x, h);
             if (done) {
                 break;
             }
         }
+        let clamped = h <= h_lo * (1.0 + 1e-6) || h >= h_hi * (1.0 - 1e-6);
+        if (!clamped) {
+            omega = max(1.0 + h / (2.0 * rd.x) * rd.y, 0.1);
+        }
     }
-    h_out[i] = h;
-    rho_out[i] = s.x;
+    // Component stores: neighbours read only .x (mass) of this element concurrently.
+    mr[i].y = rd.x;
+    mr[i].z = h;
+    mr[i].w = omega;
+    atomicMax(&ctl.hmax_bits, bitcast<u32>(h));
 }

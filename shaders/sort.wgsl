@@ -1,55 +1,47 @@
-// Neighbour grid by counting sort (Hoetzlein 2014), the twin of src/cpu/grid.rs:
+// Neighbour grid by counting sort (Hoetzlein 2014), the twin of src/cpu/grid.rs, and the
+// reorder of every particle attribute into cell order:
 //   clear (per cell) → count (per particle, atomics) → scan_blocks (per 256 cells) →
 //   scan_totals (one workgroup over the block totals) → add_offsets (per cell) →
-//   scatter (per particle, atomics).
-// Afterwards cell c holds cell_items[cell_start[c] .. cell_start[c + 1]]. The order inside a
-// cell depends on the atomics; the sets do not.
-
-struct Params {
-    n: u32,
-    nx: u32,
-    ny: u32,
-    ncells: u32,
-    origin: vec2<f32>,
-    cell: f32,
-    nblocks: u32,
-}
-
-@group(0) @binding(0) var<uniform> prm: Params;
-@group(0) @binding(1) var<storage, read> pos: array<vec2<f32>>;
-@group(0) @binding(2) var<storage, read_write> cell_count: array<atomic<u32>>;
-@group(0) @binding(3) var<storage, read_write> cell_start: array<u32>;
-@group(0) @binding(4) var<storage, read_write> block_sums: array<u32>;
-@group(0) @binding(5) var<storage, read_write> cursor: array<atomic<u32>>;
-@group(0) @binding(6) var<storage, read_write> cell_items: array<u32>;
-@group(0) @binding(7) var<storage, read_write> keys: array<u32>;
+//   scatter (per particle, atomics) → reorder (per slot, gathers into the other buffer set).
+// Two extra bins follow the grid cells: falling water (ncells) and removed particles
+// (ncells + 1), so the sort also compacts. Afterwards cell c holds slots
+// [cell_start[c], cell_start[c + 1]). The order inside a cell depends on the atomics.
 
 const BLOCK: u32 = 256u;
 var<workgroup> scratch: array<u32, 256>;
 
-fn cell_key(x: vec2<f32>) -> u32 {
-    let c = vec2<i32>(floor((x - prm.origin) / prm.cell));
-    let i = u32(clamp(c.x, 0, i32(prm.nx) - 1));
-    let j = u32(clamp(c.y, 0, i32(prm.ny) - 1));
-    return j * prm.nx + i;
+fn bins() -> u32 {
+    return ctl.ncells + 2u;
+}
+
+fn key_of(slot: u32) -> u32 {
+    let z = pz[slot].z;
+    if (z > 1.0e38) {
+        return ctl.ncells + 1u;
+    }
+    if (AIRBORNE && is_air(z)) {
+        return ctl.ncells;
+    }
+    let c = cell_of(pv[slot].xy);
+    let i = u32(clamp(c.x, 0, i32(ctl.nx) - 1));
+    let j = u32(clamp(c.y, 0, i32(ctl.ny) - 1));
+    return j * ctl.nx + i;
 }
 
 @compute @workgroup_size(64)
-fn clear(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let c = gid.x;
-    if (c < prm.ncells) {
-        atomicStore(&cell_count[c], 0u);
-        atomicStore(&cursor[c], 0u);
+fn clear(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let c = linear(gid, nwg);
+    if (ctl.running != 0u && c < bins()) {
+        atomicStore(&cells[c], 0u);
+        atomicStore(&cells[prm.max_cells + 2u + c], 0u);
     }
 }
 
 @compute @workgroup_size(64)
-fn count(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let i = gid.x;
-    if (i < prm.n) {
-        let k = cell_key(pos[i]);
-        keys[i] = k;
-        atomicAdd(&cell_count[k], 1u);
+fn count(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear(gid, nwg);
+    if (ctl.running != 0u && i < ctl.n_prev) {
+        atomicAdd(&cells[key_of(i)], 1u);
     }
 }
 
@@ -69,15 +61,18 @@ fn scan_scratch(t: u32) {
 
 @compute @workgroup_size(256)
 fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    if (ctl.running == 0u) {
+        return;
+    }
     let t = lid.x;
     let c = wid.x * BLOCK + t;
     var v = 0u;
-    if (c < prm.ncells) {
-        v = atomicLoad(&cell_count[c]);
+    if (c < bins()) {
+        v = atomicLoad(&cells[c]);
     }
     scratch[t] = v;
     scan_scratch(t);
-    if (c < prm.ncells) {
+    if (c < bins()) {
         cell_start[c] = scratch[t] - v;
     }
     if (t == BLOCK - 1u) {
@@ -88,17 +83,20 @@ fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_
 // Exclusive scan of the block totals in place, 256 at a time with a running carry.
 @compute @workgroup_size(256)
 fn scan_totals(@builtin(local_invocation_id) lid: vec3<u32>) {
+    if (ctl.running == 0u) {
+        return;
+    }
     let t = lid.x;
     var carry = 0u;
-    for (var base = 0u; base < prm.nblocks; base = base + BLOCK) {
+    for (var base = 0u; base < ctl.nblocks; base = base + BLOCK) {
         let b = base + t;
         var v = 0u;
-        if (b < prm.nblocks) {
+        if (b < ctl.nblocks) {
             v = block_sums[b];
         }
         scratch[t] = v;
         scan_scratch(t);
-        if (b < prm.nblocks) {
+        if (b < ctl.nblocks) {
             block_sums[b] = carry + scratch[t] - v;
         }
         carry = carry + scratch[BLOCK - 1u];
@@ -107,23 +105,51 @@ fn scan_totals(@builtin(local_invocation_id) lid: vec3<u32>) {
 }
 
 @compute @workgroup_size(64)
-fn add_offsets(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let c = gid.x;
-    if (c < prm.ncells) {
+fn add_offsets(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let c = linear(gid, nwg);
+    if (ctl.running != 0u && c < bins()) {
         let s = cell_start[c] + block_sums[c / BLOCK];
         cell_start[c] = s;
-        if (c == prm.ncells - 1u) {
-            cell_start[prm.ncells] = s + atomicLoad(&cell_count[c]);
+        if (c == bins() - 1u) {
+            cell_start[bins()] = s + atomicLoad(&cells[c]);
         }
     }
 }
 
 @compute @workgroup_size(64)
-fn scatter(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let i = gid.x;
-    if (i < prm.n) {
-        let k = keys[i];
-        let slot = atomicAdd(&cursor[k], 1u);
-        cell_items[cell_start[k] + slot] = i;
+fn scatter(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear(gid, nwg);
+    if (ctl.running != 0u && i < ctl.n_prev) {
+        let k = key_of(i);
+        let slot = atomicAdd(&cells[prm.max_cells + 2u + k], 1u);
+        order[cell_start[k] + slot] = i;
+    }
+}
+
+// Gathers the particles into the other buffer set in sorted order. A step that does not run
+// (the batch reached its target) copies in place order, so the sets still alternate.
+@compute @workgroup_size(64)
+fn reorder(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let s = linear(gid, nwg);
+    if (s >= ctl.n_prev) {
+        return;
+    }
+    var i = s;
+    if (ctl.running != 0u) {
+        i = order[s];
+    }
+    pv2[s] = pv[i];
+    mr2[s] = mr[i];
+    pz2[s] = pz[i];
+    ax2[s] = ax[i];
+    ids2[s] = ids[i];
+}
+
+// One thread: the live counts after the sort.
+@compute @workgroup_size(1)
+fn counts() {
+    if (ctl.running != 0u) {
+        ctl.n_sheet = cell_start[ctl.ncells];
+        ctl.n_alive = cell_start[ctl.ncells + 1u];
     }
 }

@@ -78,6 +78,25 @@ pub enum Command {
     Watch { run_dir: PathBuf },
     /// List the GPU adapters and say which one would be used (WGPU_BACKEND, WGPU_ADAPTER_NAME).
     Adapters,
+    /// Throughput of the backends on the standard bench scene (particle-steps/s, ms per pass,
+    /// GPU memory per particle).
+    Bench {
+        /// Backends to measure, comma-separated.
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "gpu,cpu")]
+        backend: Vec<BackendChoice>,
+        /// Particle counts, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "10000,100000,1000000")]
+        particles: Vec<u64>,
+        /// Timed steps per run (after two warm-up steps).
+        #[arg(long, default_value_t = 20)]
+        steps: u64,
+        /// Print the report as JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Also write the JSON report to this file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Analytic benchmarks: error against run time, per spacing.
     Validate {
         /// Directory holding the validation scenes.

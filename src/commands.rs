@@ -3,6 +3,7 @@
 use crate::backend::Backend;
 use crate::cli::{BackendChoice, Cli, Command, RunArgs, SceneArgs};
 use crate::cpu::CpuBackend;
+use crate::gpu::{GpuBackend, GpuContext};
 use crate::error::{Error, Result};
 use crate::model::plan::Plan;
 use crate::run::{run, Control, Event, RunOptions};
@@ -32,14 +33,20 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Some(Command::Check { scene, scene_args }) => cmd_check(&scene, &scene_args),
         Some(Command::Watch { run_dir }) => cmd_watch(&run_dir),
         Some(Command::Adapters) => cmd_adapters(),
+        Some(Command::Bench {
+            backend,
+            particles,
+            steps,
+            json,
+            out,
+        }) => crate::bench::cmd_bench(&backend, &particles, steps, json, out.as_deref()),
         Some(Command::Validate {
             scenes,
             backend,
             out,
             json,
         }) => {
-            make_backend_kind(backend)?;
-            crate::validation::cmd_validate(&scenes, &out, json.as_deref())
+            crate::validation::cmd_validate(&scenes, &out, json.as_deref(), backend)
         }
     }
 }
@@ -59,20 +66,17 @@ pub fn load_scene(path: Option<&Path>, args: &SceneArgs) -> Result<Scene> {
     }
 }
 
-/// The backend a choice resolves to. The wgpu backend is not built yet, so `auto` means the CPU
-/// and `gpu` is refused.
-fn make_backend_kind(choice: BackendChoice) -> Result<()> {
-    match choice {
-        BackendChoice::Gpu => Err(Error::bad(
-            "--backend gpu: this build has no GPU backend yet; use --backend cpu (or auto, which falls back to the CPU)",
-        )),
-        BackendChoice::Auto | BackendChoice::Cpu => Ok(()),
-    }
-}
-
+/// The backend a choice resolves to: `gpu` needs an adapter (a clear error without one), `auto`
+/// takes any adapter (software ones included) and falls back to the CPU without one.
 pub fn make_backend(scene: &Scene, choice: BackendChoice) -> Result<Box<dyn Backend>> {
-    make_backend_kind(choice)?;
-    Ok(Box::new(CpuBackend::new(scene)))
+    match choice {
+        BackendChoice::Cpu => Ok(Box::new(CpuBackend::new(scene))),
+        BackendChoice::Gpu => Ok(Box::new(GpuBackend::new(scene)?)),
+        BackendChoice::Auto => match GpuContext::new()? {
+            Some(ctx) => Ok(Box::new(GpuBackend::with_context(ctx, scene)?)),
+            None => Ok(Box::new(CpuBackend::new(scene))),
+        },
+    }
 }
 
 fn cmd_run(a: RunArgs) -> Result<()> {
@@ -202,7 +206,7 @@ fn cmd_adapters() -> Result<()> {
     if !list.iter().any(|a| a.chosen) {
         println!("WGPU_ADAPTER_NAME matches none of these");
     } else {
-        println!("* = the adapter a GPU run would use (the GPU solver backend itself is not complete yet)");
+        println!("* = the adapter `--backend gpu` (and `auto`) would use");
     }
     Ok(())
 }

@@ -6,6 +6,7 @@
 //! files; [`validation`] compares runs with analytic solutions.
 
 pub mod backend;
+pub mod bench;
 pub mod cli;
 pub mod commands;
 pub mod cpu;

@@ -2,6 +2,7 @@
 //! against the exact solutions of `model::analytic`. Used by `freshet validate` and by the tests.
 
 use crate::backend::{Backend, FrameStats, Instability};
+use crate::cli::BackendChoice;
 use crate::cpu::CpuBackend;
 use crate::error::{Error, Result};
 use crate::model::analytic::{relative_l1, ritter, Stoker, ThackerPlanar, ThackerRadial};
@@ -23,7 +24,21 @@ pub struct Outcome {
 
 /// Runs `scene` on the CPU backend to time `t` and samples the depth field there.
 pub fn simulate(scene: &Scene, t: f64) -> std::result::Result<Outcome, Instability> {
-    let mut b = CpuBackend::new(scene);
+    simulate_with(Box::new(CpuBackend::new(scene)), scene, t)
+}
+
+/// [`simulate`] on the backend `choice` resolves to.
+pub fn simulate_on(scene: &Scene, t: f64, choice: BackendChoice) -> Result<Outcome> {
+    let b = crate::commands::make_backend(scene, choice)?;
+    simulate_with(b, scene, t).map_err(|e| Error::run(format!("{}: {e}", scene.name)))
+}
+
+/// [`simulate`] on a given backend built from `scene`.
+pub fn simulate_with(
+    mut b: Box<dyn Backend>,
+    scene: &Scene,
+    t: f64,
+) -> std::result::Result<Outcome, Instability> {
     let particles = b.stats().active;
     let start = Instant::now();
     let every = scene.spec.time.output_every;
@@ -179,12 +194,13 @@ fn load(dir: &Path, file: &str, sets: &[&str]) -> Result<Scene> {
     Scene::load(&dir.join(file), &o)
 }
 
-fn sim(s: &Scene, t: f64) -> Result<Outcome> {
-    simulate(s, t).map_err(|e| Error::run(format!("{}: {e}", s.name)))
-}
-
-/// Every analytic case; spacing sweeps for Ritter.
-pub fn all_cases(dir: &Path, mut progress: impl FnMut(&CaseResult)) -> Result<Vec<CaseResult>> {
+/// Every analytic case on the backend `choice` resolves to; spacing sweeps for Ritter.
+pub fn all_cases(
+    dir: &Path,
+    choice: BackendChoice,
+    mut progress: impl FnMut(&CaseResult),
+) -> Result<Vec<CaseResult>> {
+    let sim = |s: &Scene, t: f64| simulate_on(s, t, choice);
     let mut out = Vec::new();
     let mut push = |r: CaseResult, out: &mut Vec<CaseResult>| {
         progress(&r);
@@ -296,12 +312,17 @@ pub fn all_cases(dir: &Path, mut progress: impl FnMut(&CaseResult)) -> Result<Ve
     Ok(out)
 }
 
-pub fn cmd_validate(dir: &Path, out: &Path, json: Option<&Path>) -> Result<()> {
+pub fn cmd_validate(
+    dir: &Path,
+    out: &Path,
+    json: Option<&Path>,
+    choice: BackendChoice,
+) -> Result<()> {
     println!(
         "{:<24} {:>9} {:>9} {:<34} {:>11} {:>9} {:>5} {:>8}",
         "case", "spacing", "particles", "metric", "value", "limit", "ok", "wall s"
     );
-    let results = all_cases(dir, |r| {
+    let results = all_cases(dir, choice, |r| {
         println!(
             "{:<24} {:>9} {:>9} {:<34} {:>11.4e} {:>9} {:>5} {:>8.2}",
             r.case,

@@ -955,7 +955,164 @@ impl Backend for CpuBackend {
     }
 }
 
+/// Everything kept per particle, in particle order: what the GPU backend uploads and downloads,
+/// so that both backends share one initial state, one emission sampler and one checkpoint format.
+#[derive(Debug, Clone, Default)]
+pub struct Particles {
+    pub id: Vec<u32>,
+    pub pos: Vec<DVec2>,
+    pub prev: Vec<DVec2>,
+    pub vel: Vec<DVec2>,
+    pub acc: Vec<DVec2>,
+    pub mass: Vec<f64>,
+    pub rho: Vec<f64>,
+    pub h: Vec<f64>,
+    pub omega: Vec<f64>,
+    /// Height of a falling particle; NaN on the sheet.
+    pub z: Vec<f64>,
+    pub vz: Vec<f64>,
+    pub restraint: Vec<f64>,
+}
+
+impl Particles {
+    pub fn len(&self) -> usize {
+        self.id.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.id.is_empty()
+    }
+}
+
+/// The non-particle part of the solver state (time, counters, ledger).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Clock {
+    pub t: f64,
+    pub step: u64,
+    pub dt_last: f64,
+    pub cfl_last: f64,
+    pub vol_initial: f64,
+    pub vol_in: f64,
+    pub vol_out: f64,
+    pub emitted: u64,
+    pub removed: u64,
+}
+
 impl CpuBackend {
+    /// Moves the particles out (leaving none), e.g. to upload them to the GPU.
+    pub fn take_particles(&mut self) -> Particles {
+        let p = Particles {
+            id: std::mem::take(&mut self.id),
+            pos: std::mem::take(&mut self.pos),
+            prev: std::mem::take(&mut self.prev),
+            vel: std::mem::take(&mut self.vel),
+            acc: std::mem::take(&mut self.acc),
+            mass: std::mem::take(&mut self.mass),
+            rho: std::mem::take(&mut self.rho),
+            h: std::mem::take(&mut self.h),
+            omega: std::mem::take(&mut self.omega),
+            z: std::mem::take(&mut self.z),
+            vz: std::mem::take(&mut self.vz),
+            restraint: std::mem::take(&mut self.restraint),
+        };
+        self.sheet = empty_sheet(&self.prm);
+        p
+    }
+
+    /// Replaces the particles (e.g. downloaded from the GPU) and rebuilds the sheet.
+    pub fn set_particles(&mut self, p: Particles) {
+        self.id = p.id;
+        self.pos = p.pos;
+        self.prev = p.prev;
+        self.vel = p.vel;
+        self.acc = p.acc;
+        self.mass = p.mass;
+        self.rho = p.rho;
+        self.h = p.h;
+        self.omega = p.omega;
+        self.z = p.z;
+        self.vz = p.vz;
+        self.restraint = p.restraint;
+        self.rebuild_sheet();
+    }
+
+    pub fn clock(&self) -> Clock {
+        Clock {
+            t: self.t,
+            step: self.step,
+            dt_last: self.dt_last,
+            cfl_last: self.cfl_last,
+            vol_initial: self.vol_initial,
+            vol_in: self.vol_in,
+            vol_out: self.vol_out,
+            emitted: self.emitted,
+            removed: self.removed,
+        }
+    }
+
+    pub fn set_clock(&mut self, c: Clock) {
+        self.t = c.t;
+        self.step = c.step;
+        self.dt_last = c.dt_last;
+        self.cfl_last = c.cfl_last;
+        self.vol_initial = c.vol_initial;
+        self.vol_in = c.vol_in;
+        self.vol_out = c.vol_out;
+        self.emitted = c.emitted;
+        self.removed = c.removed;
+    }
+
+    /// Emits the inflow volume of [t0, t0 + dt] as new particles appended to this backend's
+    /// arrays (with the same sampler and random stream as a CPU run).
+    pub fn emit_span(&mut self, t0: f64, dt: f64) {
+        let t = self.t;
+        self.t = t0;
+        self.emit(dt);
+        self.t = t;
+    }
+
+    /// Whether the scene has inflows (whose emission the GPU backend leaves to the host).
+    pub fn has_inflows(&self) -> bool {
+        !self.inflows.is_empty()
+    }
+
+    /// The fastest rate (c + |v|)/h0 of freshly emitted water, which bounds dt from the start.
+    pub fn emission_rate(&self) -> f64 {
+        let g = self.prm.gravity as f64;
+        let h0 = self.prm.h0 as f64;
+        self.inflows
+            .iter()
+            .map(|f| ((g * f.inflow.emit_depth).sqrt() + f.inflow.velocity.length()) / h0)
+            .fold(0.0, f64::max)
+    }
+
+    /// Boundary particles (position, Akinci volume).
+    pub fn boundary(&self) -> (&[DVec2], &[f64]) {
+        (&self.bnd.pos, &self.bnd.volume)
+    }
+
+    /// Obstacle, outflow and friction-zone regions, as the scene gave them.
+    pub fn regions(&self) -> (&[Region], &[Region], &[(Region, f64)]) {
+        (&self.obstacles, &self.outflows, &self.friction_zones)
+    }
+
+    pub fn terrain(&self) -> &Heightfield {
+        &self.terrain
+    }
+
+    pub fn spacing(&self) -> f64 {
+        self.spacing
+    }
+
+    /// The time-step rule: a fixed dt (if any) and whether it may be sub-stepped.
+    pub fn dt_rule(&self) -> (Option<f64>, bool) {
+        (self.fixed_dt, self.allow_substep)
+    }
+
+    /// Grid cell size of the last step.
+    pub fn cell(&self) -> f64 {
+        self.cell
+    }
+
     fn fastest(&self) -> u32 {
         (0..self.pos.len())
             .max_by(|&a, &b| self.vel[a].length().total_cmp(&self.vel[b].length()))

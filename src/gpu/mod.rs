@@ -1,13 +1,38 @@
-//! The wgpu backend, being built pass by pass (issue 3). What exists: adapter selection and the
-//! device ([`context`]), the neighbour-grid sort ([`sort`], `shaders/sort.wgsl`), the density
-//! pass ([`density`], `shaders/density.wgsl`) and the forces pass ([`forces`], `shaders/forces.wgsl`), tested for parity with their CPU twins. Each pass is one WGSL file and one small Rust type that owns its
-//! pipeline and bind-group layout.
+//! The wgpu backend (DESIGN §5): the whole model resident on the device.
+//!
+//! - [`context`]: adapter selection and the device;
+//! - [`resident`]: the parameter/control blocks, the buffers and the one shared binding table;
+//! - one pass per WGSL file, each with its Rust owner: [`sort`] (`shaders/sort.wgsl`),
+//!   [`density`], [`forces`], [`integrate`], [`stats`], [`probe`]; `shaders/common.wgsl` is the
+//!   header every pass is compiled with;
+//! - [`backend`]: [`GpuBackend`], which records batches of steps and implements
+//!   [`crate::backend::Backend`].
 
+pub mod backend;
 pub mod context;
 pub mod density;
 pub mod forces;
+pub mod integrate;
+pub mod probe;
+pub mod resident;
 pub mod sort;
+pub mod stats;
 
-/// Every WGSL module of the backend, by file name, for validation without an adapter.
-pub const SHADERS: &[(&str, &str)] =
-    &[("density.wgsl", include_str!("../../shaders/density.wgsl"))];
+pub use backend::GpuBackend;
+pub use context::GpuContext;
+
+/// Every pass's WGSL as compiled (shared header included), by file name, for validation
+/// without an adapter.
+pub fn shader_sources() -> Vec<(&'static str, String)> {
+    [
+        ("sort.wgsl", include_str!("../../shaders/sort.wgsl")),
+        ("density.wgsl", include_str!("../../shaders/density.wgsl")),
+        ("forces.wgsl", include_str!("../../shaders/forces.wgsl")),
+        ("integrate.wgsl", include_str!("../../shaders/integrate.wgsl")),
+        ("stats.wgsl", include_str!("../../shaders/stats.wgsl")),
+        ("probe.wgsl", include_str!("../../shaders/probe.wgsl")),
+    ]
+    .into_iter()
+    .map(|(name, src)| (name, resident::assemble(src)))
+    .collect()
+}

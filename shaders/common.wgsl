@@ -1,0 +1,483 @@
+// Shared by every pass of the resident GPU step: src/gpu/resident.rs prepends this file to each
+// pass's WGSL. It holds the parameter and control blocks, the one binding table all passes share
+// (a pass binds what it uses; one bind-group layout serves them all), the kernels, terrain
+// sampling, mirror images across closed edges and the obstacle/outflow/zone geometry.
+//
+// Particles live in sorted order (cell by cell) in ping-pong buffers: `pv`… is the current set,
+// `pv2`… the other one, which the reorder stage gathers into. Slots [0, n_sheet) are the water
+// sheet, [n_sheet, n_alive) falling water, and after a step's drift removed particles wait in
+// [n_alive, n_prev) until the sort drops them.
+
+// Scene features, fixed when the pipelines are built: a term a scene does not use is compiled out.
+override KERNEL: u32 = 1u;       // 0 paper (poly6 / spiky), 1 Wendland C2
+override SMOOTHING: u32 = 2u;    // 0 fixed, 1 paper (eq 10), 2 newton
+override PRESSURE: u32 = 0u;     // 0 swe, 1 gas
+override BED: u32 = 0u;          // 0 analytic, 1 balanced
+override VISCOSITY: u32 = 2u;    // 0 none, 1 paper, 2 artificial, 3 lax_friedrichs
+override BOUNDARY: bool = false; // static boundary particles exist
+override RESTRAINT: bool = false;
+override FRICTION: bool = false;
+override GEOMETRY: bool = false; // obstacles or outflow regions exist
+override ZONES: bool = false;    // friction zones exist
+override AIRBORNE: bool = false; // some water may be falling
+override NODATA: bool = false;   // the terrain has NoData cells
+override EDGES: bool = true;     // some domain edge is closed (mirror images)
+
+struct Params {
+    // SimParams (src/model/params.rs), field for field.
+    gravity: f32,
+    water_density: f32,
+    h0: f32,
+    h_min: f32,
+    h_max: f32,
+    kappa: f32,
+    spacing: f32,
+    alpha_visc: f32,
+    mu: f32,
+    gas_k: f32,
+    gas_rho0: f32,
+    newton_tol: f32,
+    newton_iters: u32,
+    kernel: u32,
+    smoothing: u32,
+    pressure: u32,
+    bed: u32,
+    viscosity: u32,
+    restraint_on: u32,
+    restraint_strength: f32,
+    restraint_alpha: f32,
+    manning: f32,
+    friction_on: u32,
+    cfl: f32,
+    width: f32,
+    height: f32,
+    open_edges: u32,
+    wet_depth: f32,
+    // Terrain grid (cell centres at ((i + ½) tdx, (j + ½) tdy)).
+    tnx: u32,
+    tny: u32,
+    tdx: f32,
+    tdy: f32,
+    // Static grid of the boundary particles.
+    bnx: u32,
+    bny: u32,
+    bcell: f32,
+    borigin_x: f32,
+    borigin_y: f32,
+    // Geometry table: obstacles, outflows, friction zones (index ranges into `geo`).
+    obst_first: u32,
+    obst_count: u32,
+    out_first: u32,
+    out_count: u32,
+    zone_first: u32,
+    zone_count: u32,
+    // Time stepping: fixed dt (0 = adaptive), whether it may be sub-stepped, and a floor on
+    // the rate (c + |v|)/h from water that inflows will emit.
+    fixed_dt: f32,
+    substep: u32,
+    rate_floor: f32,
+    // Capacity of the cell arrays (grid cells at the smallest cell size).
+    max_cells: u32,
+    // Removed mass is counted in these units (fixed point, exact to add).
+    mass_unit: f32,
+    // Mass of a particle per unit density (Δx²), for joining falling water.
+    spacing2: f32,
+    // Item count of passes whose size the host sets per call (probe points, statistics records).
+    n_items: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
+}
+
+struct Control {
+    // Written by the host before a batch of steps.
+    remaining: f32,
+    dt: f32,
+    running: u32,
+    budget: u32,
+    taken: u32,
+    landed: u32,
+    n_alive: u32,
+    n_sheet: u32,
+    // Set by step_begin.
+    n_prev: u32,
+    cell: f32,
+    nx: u32,
+    ny: u32,
+    ncells: u32,
+    nblocks: u32,
+    cfl_last: f32,
+    // 1: a fixed dt above the stability bound without sub-stepping.
+    err: u32,
+    // Reductions for the next step's dt and grid (non-negative floats as bits).
+    rate_bits: atomic<u32>,
+    accdt_bits: atomic<u32>,
+    hmax_bits: atomic<u32>,
+    removed: atomic<u32>,
+    removed_lo: atomic<u32>,
+    removed_hi: atomic<u32>,
+    // The first bad particle of the batch: count, id, quantity (1 position, 2 velocity,
+    // 3 density, 4 smoothing length), value, and the step in the batch.
+    bad_count: atomic<u32>,
+    bad_id: u32,
+    bad_kind: u32,
+    bad_x: f32,
+    bad_y: f32,
+    bad_step: u32,
+    stable: f32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
+}
+
+@group(0) @binding(0) var<uniform> prm: Params;
+@group(0) @binding(1) var<storage, read_write> ctl: Control;
+@group(0) @binding(2) var<storage, read_write> dts: array<f32>;
+// Current particle set: (x, y, vx, vy), (m, ρ, h, Ω), (prev x, prev y, z, vz),
+// (ax, ay, restraint, -), id.
+@group(0) @binding(3) var<storage, read_write> pv: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> mr: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read_write> pz: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read_write> ax: array<vec4<f32>>;
+@group(0) @binding(7) var<storage, read_write> ids: array<u32>;
+// The other set, which the reorder gathers into.
+@group(0) @binding(8) var<storage, read_write> pv2: array<vec4<f32>>;
+@group(0) @binding(9) var<storage, read_write> mr2: array<vec4<f32>>;
+@group(0) @binding(10) var<storage, read_write> pz2: array<vec4<f32>>;
+@group(0) @binding(11) var<storage, read_write> ax2: array<vec4<f32>>;
+@group(0) @binding(12) var<storage, read_write> ids2: array<u32>;
+// Sorted slot → old slot.
+@group(0) @binding(13) var<storage, read_write> order: array<u32>;
+// Cell counts at [0, max_cells + 2), scatter cursors at [max_cells + 2, 2 (max_cells + 2)).
+@group(0) @binding(14) var<storage, read_write> cells: array<atomic<u32>>;
+@group(0) @binding(15) var<storage, read_write> cell_start: array<u32>;
+@group(0) @binding(16) var<storage, read_write> block_sums: array<u32>;
+// (height, 1 if NoData) per terrain cell, row 0 south.
+@group(0) @binding(17) var<storage, read_write> terrain: array<vec2<f32>>;
+// Boundary particles (x, y, volume, 0) in the cell order of their static grid.
+@group(0) @binding(18) var<storage, read_write> bnd: array<vec4<f32>>;
+@group(0) @binding(19) var<storage, read_write> bstart: array<u32>;
+// Shapes, three vec4 each: (kind 0 rect 1 circle 2 polygon, first vertex, vertex count, value),
+// bounding box (min, max), and (rect min, max) or (circle centre, radius, -); then the vertices.
+@group(0) @binding(20) var<storage, read_write> geo: array<vec4<f32>>;
+// Statistics: per-workgroup partial records, then the final record; speed histogram.
+@group(0) @binding(21) var<storage, read_write> partials: array<f32>;
+@group(0) @binding(22) var<storage, read_write> hist: array<atomic<u32>>;
+// Probe points (x, y) → (depth, speed).
+@group(1) @binding(0) var<storage, read_write> probe: array<vec4<f32>>;
+
+const PI: f32 = 3.14159265358979;
+const SHEET: f32 = -3.0e38;
+const DEAD: f32 = 3.0e38;
+const WEST: u32 = 1u;
+const EAST: u32 = 2u;
+const SOUTH: u32 = 4u;
+const NORTH: u32 = 8u;
+
+fn is_air(z: f32) -> bool {
+    return abs(z) < 1.0e38;
+}
+
+fn is_finite(x: f32) -> bool {
+    return (bitcast<u32>(x) & 0x7f800000u) != 0x7f800000u;
+}
+
+// Linear invocation index of a 64-wide dispatch that may be spread over two dimensions.
+fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
+    return gid.x + gid.y * nwg.x * 64u;
+}
+
+fn kernel_w(r: f32, h: f32) -> f32 {
+    if (r >= h) {
+        return 0.0;
+    }
+    if (KERNEL == 0u) {
+        let d = h * h - r * r;
+        let h2 = h * h;
+        let h4 = h2 * h2;
+        return 4.0 / (PI * h4 * h4) * d * d * d;
+    }
+    let q = r / h;
+    let a = 1.0 - q;
+    return 7.0 / (PI * h * h) * a * a * a * a * (1.0 + 4.0 * q);
+}
+
+fn kernel_dw_dh(r: f32, h: f32) -> f32 {
+    if (r >= h) {
+        return 0.0;
+    }
+    if (KERNEL == 0u) {
+        let d = h * h - r * r;
+        let h2 = h * h;
+        let h8 = h2 * h2 * h2 * h2;
+        return 4.0 / PI * (6.0 * h * d * d / h8 - 8.0 * d * d * d / (h8 * h));
+    }
+    let q = r / h;
+    let a = 1.0 - q;
+    let f = a * a * a * a * (1.0 + 4.0 * q);
+    let fq = -20.0 * q * a * a * a;
+    return -7.0 / (PI * h * h * h) * (2.0 * f + q * fq);
+}
+
+// ∇W(x_ij, h) = grad_factor(r, h) x_ij.
+fn grad_factor(r: f32, h: f32) -> f32 {
+    if (r >= h || r <= 0.0) {
+        return 0.0;
+    }
+    if (KERNEL == 0u) {
+        let a = h - r;
+        return -30.0 / (PI * h * h * h * h * h) * a * a / r;
+    }
+    let q = r / h;
+    let a = 1.0 - q;
+    return -140.0 / (PI * h * h * h * h) * a * a * a;
+}
+
+fn visc_laplacian(r: f32, h: f32) -> f32 {
+    if (r >= h) {
+        return 0.0;
+    }
+    return 40.0 / (PI * h * h * h * h * h) * (h - r);
+}
+
+fn tz(i: u32, j: u32) -> f32 {
+    return terrain[j * prm.tnx + i].x;
+}
+
+// Bilinear height and gradient, clamped at the edge nodes (Heightfield::sample).
+fn bed_sample(p: vec2<f32>) -> vec3<f32> {
+    let ux = p.x / prm.tdx - 0.5;
+    let uy = p.y / prm.tdy - 0.5;
+    let fx = clamp(ux, 0.0, f32(prm.tnx - 1u));
+    let fy = clamp(uy, 0.0, f32(prm.tny - 1u));
+    let i0 = min(u32(fx), max(prm.tnx, 2u) - 2u);
+    let j0 = min(u32(fy), max(prm.tny, 2u) - 2u);
+    let i1 = min(i0 + 1u, prm.tnx - 1u);
+    let j1 = min(j0 + 1u, prm.tny - 1u);
+    let tx = fx - f32(i0);
+    let ty = fy - f32(j0);
+    let z00 = tz(i0, j0);
+    let z10 = tz(i1, j0);
+    let z01 = tz(i0, j1);
+    let z11 = tz(i1, j1);
+    let hgt = z00 * (1.0 - tx) * (1.0 - ty) + z10 * tx * (1.0 - ty) + z01 * (1.0 - tx) * ty + z11 * tx * ty;
+    var gx = 0.0;
+    var gy = 0.0;
+    if (ux > 0.0 && ux < f32(prm.tnx - 1u) && i1 != i0) {
+        gx = ((z10 - z00) * (1.0 - ty) + (z11 - z01) * ty) / prm.tdx;
+    }
+    if (uy > 0.0 && uy < f32(prm.tny - 1u) && j1 != j0) {
+        gy = ((z01 - z00) * (1.0 - tx) + (z11 - z10) * tx) / prm.tdy;
+    }
+    return vec3<f32>(hgt, gx, gy);
+}
+
+fn height_at(p: vec2<f32>) -> f32 {
+    return bed_sample(p).x;
+}
+
+fn nodata_at(p: vec2<f32>) -> bool {
+    if (!NODATA || p.x < 0.0 || p.y < 0.0) {
+        return false;
+    }
+    let i = u32(p.x / prm.tdx);
+    let j = u32(p.y / prm.tdy);
+    return i < prm.tnx && j < prm.tny && terrain[j * prm.tnx + i].y > 0.5;
+}
+
+fn edge_open(bit: u32) -> bool {
+    return (prm.open_edges & bit) != 0u;
+}
+
+// Mirror image e (0..9; 0 is the particle itself) of a point near closed edges, as
+// (sx, sy, tx, ty) with image = (sx x + tx, sy y + ty); sx = 0 when the image does not exist.
+// A wall's ghosts are the particles within `reach` of it, reflected (the CPU's mirror ghosts);
+// the distance from p to a ghost of j equals the distance from p's image to j.
+fn image(e: u32, p: vec2<f32>, reach: f32) -> vec4<f32> {
+    var m = vec4<f32>(1.0, 1.0, 0.0, 0.0);
+    if (e == 0u) {
+        return m;
+    }
+    if (!EDGES) {
+        return vec4<f32>(0.0);
+    }
+    let ex = e % 3u;
+    let ey = e / 3u;
+    if (ex == 1u) {
+        if (edge_open(WEST) || !(p.x < reach)) {
+            return vec4<f32>(0.0);
+        }
+        m.x = -1.0;
+    } else if (ex == 2u) {
+        if (edge_open(EAST) || !(p.x > prm.width - reach)) {
+            return vec4<f32>(0.0);
+        }
+        m.x = -1.0;
+        m.z = 2.0 * prm.width;
+    }
+    if (ey == 1u) {
+        if (edge_open(SOUTH) || !(p.y < reach)) {
+            return vec4<f32>(0.0);
+        }
+        m.y = -1.0;
+    } else if (ey == 2u) {
+        if (edge_open(NORTH) || !(p.y > prm.height - reach)) {
+            return vec4<f32>(0.0);
+        }
+        m.y = -1.0;
+        m.w = 2.0 * prm.height;
+    }
+    return m;
+}
+
+fn n_images() -> u32 {
+    if (EDGES) {
+        return 9u;
+    }
+    return 1u;
+}
+
+// Grid cell of a point (unclamped; neighbour loops clip to the grid).
+fn cell_of(p: vec2<f32>) -> vec2<i32> {
+    return vec2<i32>(floor(p / ctl.cell));
+}
+
+// The slots of grid row `cy` between columns cx - 1 and cx + 1, as [start, end); empty outside.
+fn row_span(cx: i32, cy: i32) -> vec2<u32> {
+    if (cy < 0 || cy >= i32(ctl.ny)) {
+        return vec2<u32>(0u, 0u);
+    }
+    let a = max(cx - 1, 0);
+    let b = min(cx + 1, i32(ctl.nx) - 1);
+    if (a > b) {
+        return vec2<u32>(0u, 0u);
+    }
+    let row = u32(cy) * ctl.nx;
+    return vec2<u32>(cell_start[row + u32(a)], cell_start[row + u32(b) + 1u]);
+}
+
+// The same for the static boundary-particle grid.
+fn bnd_span(p: vec2<f32>, dy: i32) -> vec2<u32> {
+    let c = vec2<i32>(floor((p - vec2<f32>(prm.borigin_x, prm.borigin_y)) / prm.bcell));
+    let cy = c.y + dy;
+    if (cy < 0 || cy >= i32(prm.bny)) {
+        return vec2<u32>(0u, 0u);
+    }
+    let a = max(c.x - 1, 0);
+    let b = min(c.x + 1, i32(prm.bnx) - 1);
+    if (a > b) {
+        return vec2<u32>(0u, 0u);
+    }
+    let row = u32(cy) * prm.bnx;
+    return vec2<u32>(bstart[row + u32(a)], bstart[row + u32(b) + 1u]);
+}
+
+fn shape_contains(s: u32, p: vec2<f32>) -> bool {
+    let head = geo[3u * s];
+    let bb = geo[3u * s + 1u];
+    if (p.x < bb.x || p.y < bb.y || p.x > bb.z || p.y > bb.w) {
+        return false;
+    }
+    let kind = u32(head.x);
+    let q = geo[3u * s + 2u];
+    if (kind == 0u) {
+        return true;
+    }
+    if (kind == 1u) {
+        let d = p - q.xy;
+        return dot(d, d) <= q.z * q.z;
+    }
+    let first = u32(head.y);
+    let n = u32(head.z);
+    var inside = false;
+    for (var i = 0u; i < n; i++) {
+        let a = geo[first + i].xy;
+        let b = geo[first + (i + n - 1u) % n].xy;
+        if ((a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x) {
+            inside = !inside;
+        }
+    }
+    return inside;
+}
+
+// Nearest point of a shape's outline and the outward normal there (Region::nearest_on_outline).
+fn shape_nearest(s: u32, p: vec2<f32>) -> array<vec2<f32>, 2> {
+    let head = geo[3u * s];
+    let kind = u32(head.x);
+    let q = geo[3u * s + 2u];
+    if (kind == 1u) {
+        let d = p - q.xy;
+        var n = vec2<f32>(1.0, 0.0);
+        if (dot(d, d) > 0.0) {
+            n = normalize(d);
+        }
+        return array<vec2<f32>, 2>(q.xy + n * q.z, n);
+    }
+    if (kind == 0u) {
+        // Inside a rectangle: out through the nearest side.
+        var d = p.x - q.x;
+        var n = vec2<f32>(-1.0, 0.0);
+        if (q.z - p.x < d) {
+            d = q.z - p.x;
+            n = vec2<f32>(1.0, 0.0);
+        }
+        if (p.y - q.y < d) {
+            d = p.y - q.y;
+            n = vec2<f32>(0.0, -1.0);
+        }
+        if (q.w - p.y < d) {
+            d = q.w - p.y;
+            n = vec2<f32>(0.0, 1.0);
+        }
+        return array<vec2<f32>, 2>(p + n * d, n);
+    }
+    let first = u32(head.y);
+    let n = u32(head.z);
+    var best = 3.0e38;
+    var bq = p;
+    var bn = vec2<f32>(1.0, 0.0);
+    for (var i = 0u; i < n; i++) {
+        let a = geo[first + i].xy;
+        let b = geo[first + (i + 1u) % n].xy;
+        let ab = b - a;
+        let t = clamp(dot(p - a, ab) / max(dot(ab, ab), 1e-30), 0.0, 1.0);
+        let c = a + ab * t;
+        let d = dot(p - c, p - c);
+        if (d < best) {
+            best = d;
+            bq = c;
+            let perp = vec2<f32>(-ab.y, ab.x);
+            if (dot(perp, perp) > 0.0) {
+                bn = normalize(perp);
+            } else {
+                bn = vec2<f32>(1.0, 0.0);
+            }
+        }
+    }
+    if (shape_contains(s, bq + bn * 1e-5 * (1.0 + length(bq)))) {
+        bn = -bn;
+    }
+    return array<vec2<f32>, 2>(bq, bn);
+}
+
+// Manning's n at a point: the last friction zone that contains it, else the scene's n.
+fn manning_at(p: vec2<f32>) -> f32 {
+    if (ZONES) {
+        for (var k = prm.zone_count; k > 0u; k--) {
+            let s = prm.zone_first + k - 1u;
+            if (shape_contains(s, p)) {
+                return geo[3u * s].w;
+            }
+        }
+    }
+    return prm.manning;
+}
+
+// Semi-implicit Manning friction over dt (integrate::manning).
+fn manning(v: vec2<f32>, depth: f32, n: f32, dt: f32) -> vec2<f32> {
+    if (n <= 0.0) {
+        return v;
+    }
+    let d = max(depth, prm.wet_depth);
+    return v / (1.0 + dt * prm.gravity * n * n * length(v) / pow(d, 4.0 / 3.0));
+}

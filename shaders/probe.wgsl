@@ -1,0 +1,39 @@
+// Depth and speed at arbitrary points (fields, gauges, the dashboard map, max depth), the twin
+// of CpuBackend::depth_point/speed_point: d(x) = Σ_j (m_j/ρw) W(x − x_j, h_j), speed the
+// kernel-weighted mean |v_j| where the water is wet. Gathered over the sorted grid.
+
+@compute @workgroup_size(64)
+fn probe_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let k = linear(gid, nwg);
+    if (k >= prm.n_items) {
+        return;
+    }
+    let x = probe[k].xy;
+    var den = 0.0;
+    var num = 0.0;
+    for (var e = 0u; e < n_images(); e++) {
+        let im = image(e, x, ctl.cell);
+        if (im.x == 0.0) {
+            continue;
+        }
+        let q = im.xy * x + im.zw;
+        let c = cell_of(q);
+        for (var dy = -1; dy <= 1; dy++) {
+            let span = row_span(c.x, c.y + dy);
+            for (var j = span.x; j < span.y; j++) {
+                let r = distance(q, pv[j].xy);
+                let hj = mr[j].z;
+                if (r < hj) {
+                    let w = mr[j].x * kernel_w(r, hj);
+                    den += w;
+                    num += w * length(pv[j].zw);
+                }
+            }
+        }
+    }
+    var speed = 0.0;
+    if (den > prm.wet_depth * prm.water_density) {
+        speed = num / den;
+    }
+    probe[k] = vec4<f32>(x, den / prm.water_density, speed);
+}

@@ -1,0 +1,562 @@
+//! The resident state of the GPU backend: the parameter and control blocks (`Params` and
+//! `Control` in `shaders/common.wgsl`), every buffer, the one bind-group layout all passes share,
+//! and the helpers that build pass pipelines with the scene's feature constants.
+//!
+//! Particles live in two buffer sets; the sort's reorder gathers one into the other every step,
+//! so `groups[k]` binds set k as current and set 1 − k as the gather target.
+
+use super::context::GpuContext;
+use crate::error::{Error, Result};
+use crate::model::params::SimParams;
+use bytemuck::{Pod, Zeroable};
+use wgpu::util::DeviceExt;
+
+pub const COMMON_WGSL: &str = include_str!("../../shaders/common.wgsl");
+
+/// A pass's WGSL with the shared header prepended.
+pub fn assemble(pass_wgsl: &str) -> String {
+    format!("{COMMON_WGSL}\n{pass_wgsl}")
+}
+
+/// The uniform block (`Params` in common.wgsl).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct StepParams {
+    pub sim: SimParams,
+    pub tnx: u32,
+    pub tny: u32,
+    pub tdx: f32,
+    pub tdy: f32,
+    pub bnx: u32,
+    pub bny: u32,
+    pub bcell: f32,
+    pub borigin_x: f32,
+    pub borigin_y: f32,
+    pub obst_first: u32,
+    pub obst_count: u32,
+    pub out_first: u32,
+    pub out_count: u32,
+    pub zone_first: u32,
+    pub zone_count: u32,
+    pub fixed_dt: f32,
+    pub substep: u32,
+    pub rate_floor: f32,
+    pub max_cells: u32,
+    pub mass_unit: f32,
+    pub spacing2: f32,
+    pub n_items: u32,
+    pub pad: [u32; 3],
+}
+
+/// Byte offset of `n_items` in [`StepParams`] (the host rewrites it per probe/stats call).
+pub const N_ITEMS_OFFSET: u64 = std::mem::offset_of!(StepParams, n_items) as u64;
+
+/// The control block (`Control` in common.wgsl).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable, Default)]
+pub struct Control {
+    pub remaining: f32,
+    pub dt: f32,
+    pub active: u32,
+    pub budget: u32,
+    pub taken: u32,
+    pub landed: u32,
+    pub n_alive: u32,
+    pub n_sheet: u32,
+    pub n_prev: u32,
+    pub cell: f32,
+    pub nx: u32,
+    pub ny: u32,
+    pub ncells: u32,
+    pub nblocks: u32,
+    pub cfl_last: f32,
+    pub err: u32,
+    pub rate_bits: u32,
+    pub accdt_bits: u32,
+    pub hmax_bits: u32,
+    pub removed: u32,
+    pub removed_lo: u32,
+    pub removed_hi: u32,
+    pub bad_count: u32,
+    pub bad_id: u32,
+    pub bad_kind: u32,
+    pub bad_x: f32,
+    pub bad_y: f32,
+    pub bad_step: u32,
+    pub stable: f32,
+    pub pad: [u32; 3],
+}
+
+/// The first eight words of [`Control`], which the host writes before every batch.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct BatchHeader {
+    pub remaining: f32,
+    pub dt: f32,
+    pub active: u32,
+    pub budget: u32,
+    pub taken: u32,
+    pub landed: u32,
+    pub n_alive: u32,
+    pub n_sheet: u32,
+}
+
+/// Sizes of the resident buffers.
+#[derive(Debug, Clone, Copy)]
+pub struct Sizes {
+    /// Particle slots.
+    pub capacity: u32,
+    /// Grid cells at the smallest cell size (h0).
+    pub max_cells: u32,
+    /// Most steps in one batch (the dt record).
+    pub batch: u32,
+    pub terrain_cells: u32,
+    pub boundary: u32,
+    pub boundary_cells: u32,
+    pub geo: u32,
+}
+
+/// Workgroups per dispatch dimension (WebGPU's guaranteed minimum; larger dispatches use y).
+pub const MAX_DIM: u32 = 65535;
+
+/// Statistics: 16 numbers per record (stats.wgsl), a 4096-bin speed histogram.
+pub const STAT_QUANTITIES: u32 = 16;
+pub const HIST_BINS: u32 = 4096;
+pub const HIST_LO: f64 = -20.0;
+pub const HIST_PER_OCTAVE: f64 = 128.0;
+
+impl Sizes {
+    /// Partial statistics records (one per workgroup of a full dispatch) plus the final one.
+    pub fn stat_records(&self) -> u32 {
+        let groups = self.capacity.div_ceil(64).max(1);
+        let records = if groups <= MAX_DIM {
+            groups
+        } else {
+            MAX_DIM * groups.div_ceil(MAX_DIM)
+        };
+        records + 1
+    }
+
+    /// Every buffer's size in bytes, by name, for the limits check and the memory figure.
+    pub fn buffers(&self) -> Vec<(&'static str, u64)> {
+        let cap = self.capacity.max(1) as u64;
+        let bins = self.max_cells as u64 + 2;
+        let mut v = vec![
+            ("params", std::mem::size_of::<StepParams>() as u64),
+            ("control", std::mem::size_of::<Control>() as u64),
+            ("dt record", 4 * self.batch as u64),
+        ];
+        for _ in 0..2 {
+            v.extend([
+                ("positions and velocities", 16 * cap),
+                ("mass, density, h, Ω", 16 * cap),
+                ("previous position, height", 16 * cap),
+                ("acceleration, restraint", 16 * cap),
+                ("ids", 4 * cap),
+            ]);
+        }
+        v.extend([
+            ("sort order", 4 * cap),
+            ("cell counts", 8 * bins),
+            ("cell starts", 4 * (bins + 1)),
+            ("block sums", 4 * bins.div_ceil(256)),
+            ("terrain", 8 * self.terrain_cells.max(1) as u64),
+            ("boundary particles", 16 * self.boundary.max(1) as u64),
+            ("boundary grid", 4 * (self.boundary_cells as u64 + 1)),
+            ("geometry", 16 * self.geo.max(1) as u64),
+            (
+                "statistics",
+                4 * STAT_QUANTITIES as u64 * (self.stat_records() as u64 + 1),
+            ),
+            ("speed histogram", 4 * HIST_BINS as u64),
+        ]);
+        v
+    }
+
+    pub fn total_bytes(&self) -> u64 {
+        self.buffers().iter().map(|b| b.1).sum()
+    }
+
+    /// Refuses sizes the adapter cannot hold, naming the number that does not fit.
+    pub fn check(&self, limits: &wgpu::Limits) -> Result<()> {
+        let max_binding = limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size);
+        for (what, bytes) in self.buffers() {
+            if bytes > max_binding {
+                let per_particle = if what.contains("position")
+                    || what.contains("mass")
+                    || what.contains("acceleration")
+                    || what.contains("previous")
+                {
+                    Some(16)
+                } else {
+                    None
+                };
+                let hint = per_particle
+                    .map(|b| {
+                        format!(
+                            "; this adapter holds at most {} particles",
+                            max_binding / b
+                        )
+                    })
+                    .unwrap_or_default();
+                return Err(Error::bad(format!(
+                    "the scene does not fit the GPU: the {what} buffer needs {bytes} bytes, the adapter allows {max_binding} per storage buffer (max_storage_buffer_binding_size){hint}"
+                )));
+            }
+        }
+        let per_stage = limits.max_storage_buffers_per_shader_stage;
+        if per_stage < 23 {
+            return Err(Error::bad(format!(
+                "the GPU backend binds 23 storage buffers per pass; this adapter allows {per_stage} (max_storage_buffers_per_shader_stage)"
+            )));
+        }
+        if limits.max_compute_workgroups_per_dimension < MAX_DIM {
+            return Err(Error::bad(format!(
+                "this adapter dispatches at most {} workgroups per dimension; the GPU backend needs {MAX_DIM}",
+                limits.max_compute_workgroups_per_dimension
+            )));
+        }
+        let blocks = (self.max_cells as u64 + 2).div_ceil(256);
+        if blocks > MAX_DIM as u64 {
+            return Err(Error::bad(format!(
+                "the neighbour grid has {} cells, more than this adapter's scan can dispatch ({} × 256); use a larger particle spacing or a smaller domain",
+                self.max_cells, MAX_DIM
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// One set of per-particle buffers.
+pub struct ParticleSet {
+    pub pv: wgpu::Buffer,
+    pub mr: wgpu::Buffer,
+    pub pz: wgpu::Buffer,
+    pub ax: wgpu::Buffer,
+    pub ids: wgpu::Buffer,
+}
+
+/// Static inputs uploaded once.
+pub struct StaticData<'a> {
+    pub terrain: &'a [[f32; 2]],
+    pub boundary: &'a [[f32; 4]],
+    pub boundary_start: &'a [u32],
+    pub geo: &'a [[f32; 4]],
+}
+
+/// The bind-group and pipeline layouts every pass shares (built once per device).
+pub struct Layouts {
+    pub step: wgpu::BindGroupLayout,
+    pub probe: wgpu::BindGroupLayout,
+    pub main: wgpu::PipelineLayout,
+    pub probe_pipeline: wgpu::PipelineLayout,
+}
+
+fn storage_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only: false },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+impl Layouts {
+    pub fn new(ctx: &GpuContext) -> Result<Layouts> {
+        let dev = &ctx.device;
+        ctx.checked("the bind-group layouts", || {
+            let mut entries = vec![wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }];
+            entries.extend((1..=22).map(storage_entry));
+            let step = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("freshet step"),
+                entries: &entries,
+            });
+            let probe = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("freshet probe"),
+                entries: &[storage_entry(0)],
+            });
+            let main = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("freshet step"),
+                bind_group_layouts: &[Some(&step)],
+                immediate_size: 0,
+            });
+            let probe_pipeline = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("freshet probe"),
+                bind_group_layouts: &[Some(&step), Some(&probe)],
+                immediate_size: 0,
+            });
+            Layouts {
+                step,
+                probe,
+                main,
+                probe_pipeline,
+            }
+        })
+    }
+}
+
+pub struct Resident {
+    pub sizes: Sizes,
+    pub params: wgpu::Buffer,
+    pub ctl: wgpu::Buffer,
+    pub dts: wgpu::Buffer,
+    pub sets: [ParticleSet; 2],
+    pub order: wgpu::Buffer,
+    pub cells: wgpu::Buffer,
+    pub cell_start: wgpu::Buffer,
+    pub block_sums: wgpu::Buffer,
+    pub terrain: wgpu::Buffer,
+    pub bnd: wgpu::Buffer,
+    pub bstart: wgpu::Buffer,
+    pub geo: wgpu::Buffer,
+    pub partials: wgpu::Buffer,
+    pub hist: wgpu::Buffer,
+    pub groups: [wgpu::BindGroup; 2],
+}
+
+pub const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
+    .union(wgpu::BufferUsages::COPY_DST)
+    .union(wgpu::BufferUsages::COPY_SRC);
+
+impl Resident {
+    pub fn new(
+        ctx: &GpuContext,
+        layouts: &Layouts,
+        sizes: Sizes,
+        params: &StepParams,
+        data: &StaticData,
+    ) -> Result<Resident> {
+        sizes.check(&ctx.limits)?;
+        let dev = &ctx.device;
+        ctx.checked("the GPU buffers", || {
+            let buf = |label: &str, bytes: u64| {
+                dev.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size: bytes.max(16).next_multiple_of(16),
+                    usage: STORAGE,
+                    mapped_at_creation: false,
+                })
+            };
+            let init = |label: &str, data: &[u8]| {
+                let mut v = data.to_vec();
+                v.resize(v.len().max(16).next_multiple_of(16), 0);
+                dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some(label),
+                    contents: &v,
+                    usage: STORAGE,
+                })
+            };
+            let cap = sizes.capacity.max(1) as u64;
+            let bins = sizes.max_cells as u64 + 2;
+            let set = |k: usize| ParticleSet {
+                pv: buf(&format!("pv{k}"), 16 * cap),
+                mr: buf(&format!("mr{k}"), 16 * cap),
+                pz: buf(&format!("pz{k}"), 16 * cap),
+                ax: buf(&format!("ax{k}"), 16 * cap),
+                ids: buf(&format!("ids{k}"), 4 * cap),
+            };
+            let mut pbytes = bytemuck::bytes_of(params).to_vec();
+            pbytes.resize(pbytes.len().next_multiple_of(16), 0);
+            let params_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("params"),
+                contents: &pbytes,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            });
+            let sets = [set(0), set(1)];
+            let ctl = buf("control", std::mem::size_of::<Control>() as u64);
+            let dts = buf("dt record", 4 * sizes.batch as u64);
+            let order = buf("order", 4 * cap);
+            let cells = buf("cells", 8 * bins);
+            let cell_start = buf("cell starts", 4 * (bins + 1));
+            let block_sums = buf("block sums", 4 * bins.div_ceil(256));
+            let terrain = init("terrain", bytemuck::cast_slice(data.terrain));
+            let bnd = init("boundary", bytemuck::cast_slice(data.boundary));
+            let bstart = init("boundary grid", bytemuck::cast_slice(data.boundary_start));
+            let geo = init("geometry", bytemuck::cast_slice(data.geo));
+            let partials = buf(
+                "statistics",
+                4 * STAT_QUANTITIES as u64 * (sizes.stat_records() as u64 + 1),
+            );
+            let hist = buf("histogram", 4 * HIST_BINS as u64);
+            let group = |k: usize| {
+                let (cur, other) = (&sets[k], &sets[1 - k]);
+                let bufs: [&wgpu::Buffer; 23] = [
+                    &params_buf,
+                    &ctl,
+                    &dts,
+                    &cur.pv,
+                    &cur.mr,
+                    &cur.pz,
+                    &cur.ax,
+                    &cur.ids,
+                    &other.pv,
+                    &other.mr,
+                    &other.pz,
+                    &other.ax,
+                    &other.ids,
+                    &order,
+                    &cells,
+                    &cell_start,
+                    &block_sums,
+                    &terrain,
+                    &bnd,
+                    &bstart,
+                    &geo,
+                    &partials,
+                    &hist,
+                ];
+                let entries: Vec<wgpu::BindGroupEntry> = bufs
+                    .iter()
+                    .enumerate()
+                    .map(|(b, buf)| wgpu::BindGroupEntry {
+                        binding: b as u32,
+                        resource: buf.as_entire_binding(),
+                    })
+                    .collect();
+                dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("freshet step"),
+                    layout: &layouts.step,
+                    entries: &entries,
+                })
+            };
+            let groups = [group(0), group(1)];
+            Resident {
+                sizes,
+                params: params_buf,
+                ctl,
+                dts,
+                sets,
+                order,
+                cells,
+                cell_start,
+                block_sums,
+                terrain,
+                bnd,
+                bstart,
+                geo,
+                partials,
+                hist,
+                groups,
+            }
+        })
+    }
+}
+
+/// Feature constants of the scene (the `override`s of common.wgsl).
+pub fn feature_constants(f: &Features) -> Vec<(&'static str, f64)> {
+    let b = |x: bool| if x { 1.0 } else { 0.0 };
+    vec![
+        ("KERNEL", f.kernel as f64),
+        ("SMOOTHING", f.smoothing as f64),
+        ("PRESSURE", f.pressure as f64),
+        ("BED", f.bed as f64),
+        ("VISCOSITY", f.viscosity as f64),
+        ("BOUNDARY", b(f.boundary)),
+        ("RESTRAINT", b(f.restraint)),
+        ("FRICTION", b(f.friction)),
+        ("GEOMETRY", b(f.geometry)),
+        ("ZONES", b(f.zones)),
+        ("AIRBORNE", b(f.airborne)),
+        ("NODATA", b(f.nodata)),
+        ("EDGES", b(f.closed_edges)),
+    ]
+}
+
+/// What a scene uses; decides which terms the pipelines contain.
+#[derive(Debug, Clone, Copy)]
+pub struct Features {
+    pub kernel: u32,
+    pub smoothing: u32,
+    pub pressure: u32,
+    pub bed: u32,
+    pub viscosity: u32,
+    pub boundary: bool,
+    pub restraint: bool,
+    pub friction: bool,
+    pub geometry: bool,
+    pub zones: bool,
+    pub airborne: bool,
+    pub nodata: bool,
+    pub closed_edges: bool,
+}
+
+/// One entry point of a pass, with its workgroup width.
+pub struct Kernel {
+    pub pipeline: wgpu::ComputePipeline,
+    pub width: u32,
+}
+
+impl Kernel {
+    /// Dispatches enough workgroups for `items` invocations, spread over two dimensions when
+    /// one is not enough (the shaders index with `linear`).
+    pub fn dispatch(&self, pass: &mut wgpu::ComputePass, items: u32, max_dim: u32) {
+        pass.set_pipeline(&self.pipeline);
+        let groups = items.div_ceil(self.width).max(1);
+        let (x, y) = if groups <= max_dim {
+            (groups, 1)
+        } else {
+            (max_dim, groups.div_ceil(max_dim))
+        };
+        pass.dispatch_workgroups(x, y, 1);
+    }
+
+    /// Dispatches exactly `groups` workgroups in x.
+    pub fn dispatch_groups(&self, pass: &mut wgpu::ComputePass, groups: u32) {
+        pass.set_pipeline(&self.pipeline);
+        pass.dispatch_workgroups(groups.max(1), 1, 1);
+    }
+}
+
+/// Compiles one pass file (with the shared header) and its entry points.
+pub fn kernels(
+    ctx: &GpuContext,
+    file: &str,
+    wgsl: &str,
+    entries: &[(&str, u32)],
+    layout: &wgpu::PipelineLayout,
+    constants: &[(&str, f64)],
+) -> Result<Vec<Kernel>> {
+    let src = assemble(wgsl);
+    ctx.checked(file, || {
+        let module = ctx
+            .device
+            .create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(file),
+                source: wgpu::ShaderSource::Wgsl(src.as_str().into()),
+            });
+        entries
+            .iter()
+            .map(|&(entry, width)| Kernel {
+                pipeline: ctx
+                    .device
+                    .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                        label: Some(entry),
+                        layout: Some(layout),
+                        module: &module,
+                        entry_point: Some(entry),
+                        compilation_options: wgpu::PipelineCompilationOptions {
+                            constants,
+                            zero_initialize_workgroup_memory: false,
+                        },
+                        cache: None,
+                    }),
+                width,
+            })
+            .collect()
+    })
+}
