@@ -345,9 +345,24 @@ fn check_prints_the_plan() {
 }
 
 #[test]
-fn gpu_backend_is_refused_until_it_exists() {
+fn gpu_backend_runs_or_says_there_is_no_adapter() {
     let dir = tempfile::tempdir().unwrap();
-    let o = freshet(&["run", "--backend", "gpu", "--out", "out"], dir.path());
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("no GPU backend"));
+    std::fs::write(dir.path().join("s.toml"), GOOD).unwrap();
+    let o = freshet(
+        &[
+            "run", "s.toml", "--backend", "gpu", "--headless", "--out", "out", "--until", "0.2",
+        ],
+        dir.path(),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    let have_adapter = freshet::gpu::GpuContext::new().unwrap().is_some();
+    if have_adapter {
+        assert_eq!(o.status.code(), Some(0), "{err}");
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(out.contains("backend gpu ("), "{out}");
+    } else {
+        assert!(std::env::var_os("CI").is_none(), "CI needs an adapter");
+        assert_eq!(o.status.code(), Some(2));
+        assert!(err.contains("no GPU adapter"), "{err}");
+    }
 }

@@ -58,74 +58,201 @@ fn close(what: &str, a: f64, b: f64, rel: f64, abs: f64) {
     );
 }
 
-/// Runs the CPU backend `steps` steps, the GPU backend to the same time, and compares.
+/// GPU and CPU runs of a scene from the same initial state with the same fixed step, and, as
+/// the control, a CPU run from that state perturbed at f32 resolution: how far the scene itself
+/// carries a rounding-level difference in `steps` steps.
 struct Parity {
     depth_l1: f64,
+    control_l1: f64,
     cpu: FrameStats,
     gpu: FrameStats,
+    control: FrameStats,
 }
 
-fn parity(file: &str, sets: &[&str], steps: u64) -> Option<Parity> {
-    let s = common::scene(file, sets);
+fn fixed_step_scene(file: &str) -> Scene {
+    // A third of the initial stable step, sub-stepped if the flow speeds up, so that both
+    // backends take the same steps.
+    let probe = CpuBackend::new(&common::scene(file, &[]));
+    let dt = format!("time.dt={:.6e}", probe.stable_dt().0 / 3.0);
+    common::scene(file, &[dt.as_str(), "time.substep=true"])
+}
+
+/// The CPU backend from the scene's initial state perturbed at f32 resolution (each position,
+/// velocity, density and h moved by up to one f32 rounding step, 2⁻²⁴ relative).
+fn perturbed_at_f32(s: &Scene) -> CpuBackend {
+    let mut c = CpuBackend::new(s);
+    let mut p = c.take_particles();
+    let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+    let mut jitter = |x: f64| {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let u = (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0;
+        x * (1.0 + u * 2f64.powi(-24))
+    };
+    for v in [&mut p.pos, &mut p.vel] {
+        for q in v.iter_mut() {
+            *q = glam::DVec2::new(jitter(q.x), jitter(q.y));
+        }
+    }
+    for v in [&mut p.rho, &mut p.h] {
+        for q in v.iter_mut() {
+            *q = jitter(*q);
+        }
+    }
+    c.set_particles(p);
+    c
+}
+
+fn parity(file: &str, steps: u64) -> Option<Parity> {
+    let s = fixed_step_scene(file);
     let mut g = gpu(&s)?;
     let mut c = CpuBackend::new(&s);
+    let mut k = perturbed_at_f32(&s);
     c.advance(s.spec.time.end, steps).unwrap();
-    g.advance_to(c.time()).unwrap();
+    g.advance(s.spec.time.end, steps).unwrap();
+    k.advance(s.spec.time.end, steps).unwrap();
+    // The GPU's clock sums f32 steps; a difference at that level is not realigned (a sliver
+    // step would apply a whole step's restraint). Sub-stepping may split a step differently
+    // where the stable step is right at a threshold: then finish all runs at the same time.
+    let t = c.time().max(g.time()).max(k.time());
+    if t - c.time().min(g.time()).min(k.time()) > 1e-6 * t.max(1.0) {
+        c.advance_to(t).unwrap();
+        g.advance_to(t).unwrap();
+        k.advance_to(t).unwrap();
+    }
     let grid = s.field_grid;
+    let cf = c.depth_field(&grid);
     let p = Parity {
-        depth_l1: rel_l1(&g.depth_field(&grid), &c.depth_field(&grid)),
+        depth_l1: rel_l1(&g.depth_field(&grid), &cf),
+        control_l1: rel_l1(&k.depth_field(&grid), &cf),
         cpu: c.stats(),
         gpu: g.stats(),
+        control: k.stats(),
     };
     eprintln!(
-        "{file}: t = {:.4} s, cpu {} steps, gpu {} steps, depth rel L1 {:.3e}\n  cpu {:?}\n  gpu {:?}",
+        "{file}: t = {:.4} s after {} steps: depth rel L1 gpu {:.3e}, cpu perturbed at f32 resolution {:.3e}",
         c.time(),
         c.steps(),
-        g.steps(),
         p.depth_l1,
-        p.cpu,
-        p.gpu
+        p.control_l1
     );
     Some(p)
 }
 
+/// The shipped scenes that run without the shared data.
+const SHIPPED: &[&str] = &[
+    "ritter.toml",
+    "stoker.toml",
+    "thacker_radial.toml",
+    "thacker_planar.toml",
+    "lake_immersed.toml",
+    "lake_emerged.toml",
+    "obstacles.toml",
+    "noisy_restraint.toml",
+    "default.toml",
+];
+
+/// Pass-level parity: one step from the same mid-run state (the CPU state after 60 steps,
+/// loaded into the GPU backend through the shared checkpoint format).
 #[test]
-fn ritter_parity() {
-    let Some(p) = parity("ritter.toml", &[], 200) else {
+fn one_step_from_the_same_state_agrees_on_every_shipped_scene() {
+    if context().is_none() {
         return;
-    };
-    assert!(p.depth_l1 <= 1e-3, "{}", p.depth_l1);
-    assert_eq!(p.gpu.active, p.cpu.active);
+    }
+    for file in SHIPPED {
+        let s = fixed_step_scene(file);
+        let mut g = gpu(&s).unwrap();
+        let mut c = CpuBackend::new(&s);
+        c.advance(s.spec.time.end, 60).unwrap();
+        g.load_state(&c.save_state()).unwrap();
+        c.advance(s.spec.time.end, 1).unwrap();
+        g.advance(s.spec.time.end, 1).unwrap();
+        let (a, b) = (c.snapshot(), g.snapshot());
+        assert_eq!(a.id, b.id, "{file}: same particles");
+        // Velocity scale: the fastest particle, or a tenth of the wave speed of the deepest
+        // water (a lake at rest has no fast particle).
+        let dmax = a.rho.iter().fold(0.0f64, |m, &r| m.max(r)) / 1000.0;
+        let vmax = a
+            .vel
+            .iter()
+            .map(|v| v.length())
+            .fold(0.1 * (9.81 * dmax).sqrt(), f64::max);
+        let (mut drho, mut dv, mut dx) = (0.0f64, 0.0f64, 0.0f64);
+        for i in 0..a.id.len() {
+            drho = drho.max((a.rho[i] - b.rho[i]).abs() / a.rho[i].max(1e-9));
+            dv = dv.max((a.vel[i] - b.vel[i]).length() / vmax);
+            dx = dx.max((a.pos[i] - b.pos[i]).length() / s.spacing);
+        }
+        eprintln!(
+            "{file}: one step at t = {:.3} s: max rel Δρ {drho:.2e}, max |Δv|/v_max {dv:.2e}, max |Δx|/Δx {dx:.2e}",
+            c.time()
+        );
+        assert!(drho < 1e-4 && dv < 1e-4 && dx < 1e-4, "{file}");
+        let (cs, gs) = (c.stats(), g.stats());
+        assert_eq!(cs.active, gs.active, "{file}");
+        assert_eq!(cs.removed, gs.removed, "{file}");
+        close("neighbours", gs.neighbours_mean, cs.neighbours_mean, 1e-6, 0.0);
+        close("spread", gs.density_spread, cs.density_spread, 1e-3, 1e-7);
+        close("volume", gs.volume, cs.volume, 1e-6, 0.0);
+        close("energy", gs.energy, cs.energy, 1e-5, 0.0);
+        assert!(gs.ledger_error < 1e-6, "{file}: ledger {}", gs.ledger_error);
+    }
 }
 
+/// 200 steps: the depth fields agree within 1e-3 relative L1, or, where the scene amplifies
+/// rounding (dry fronts, impacts), within 4 × what one f32-level perturbation of the initial
+/// state does to the CPU run (the GPU rounds at every step, the control once). Particle
+/// counts and the ledger agree exactly; volume, neighbours, density spread and energy within
+/// 1 % (or 4 × the control's difference).
 #[test]
-#[ignore]
-fn debug_steps() {
-    let s = common::scene("ritter.toml", &[]);
-    let Some(mut g) = gpu(&s) else { return };
-    let mut c = CpuBackend::new(&s);
-    for k in 0..40 {
-        c.advance(s.spec.time.end, 1).unwrap();
-        g.advance_to(c.time()).unwrap();
-        let grid = s.field_grid;
-        let l1 = rel_l1(&g.depth_field(&grid), &c.depth_field(&grid));
-        let (cs, gs) = (c.stats(), g.stats());
-        eprintln!("{k}: t {:.5} cpu dt {:.5e} gpu dt {:.5e} steps {} L1 {:.3e} maxv {:.5} {:.5} spread {:.6} {:.6}", c.time(), cs.dt, gs.dt, g.steps(), l1, cs.max_speed, gs.max_speed, cs.density_spread, gs.density_spread);
+fn shipped_scenes_agree_after_200_steps() {
+    if context().is_none() {
+        return;
+    }
+    for file in SHIPPED {
+        let p = parity(file, 200).unwrap();
+        let limit = 1e-3f64.max(4.0 * p.control_l1);
+        assert!(p.depth_l1 <= limit, "{file}: L1 {} > {limit}", p.depth_l1);
+        let (c, g, k) = (&p.cpu, &p.gpu, &p.control);
+        assert_eq!(g.active, c.active, "{file}");
+        assert_eq!(g.removed, c.removed, "{file}");
+        assert!(g.ledger_error <= 1e-6 && g.nan_count == 0, "{file}");
+        for (what, a, b, ctl) in [
+            ("volume", g.volume, c.volume, k.volume),
+            (
+                "neighbours",
+                g.neighbours_mean,
+                c.neighbours_mean,
+                k.neighbours_mean,
+            ),
+            (
+                "density spread",
+                g.density_spread,
+                c.density_spread,
+                k.density_spread,
+            ),
+            ("energy", g.energy, c.energy, k.energy),
+        ] {
+            let tol = 0.01f64.max(4.0 * ((ctl - b) / b).abs());
+            close(&format!("{file}: {what}"), a, b, tol, 1e-12);
+        }
     }
 }
 
 #[test]
 #[ignore]
-fn debug_worst() {
-    let s = common::scene("ritter.toml", &[]);
+fn debug_energy() {
+    let f = std::env::var("SCENE").unwrap_or("noisy_restraint.toml".into());
+    let s = fixed_step_scene(&f);
     let Some(mut g) = gpu(&s) else { return };
     let mut c = CpuBackend::new(&s);
-    c.advance(s.spec.time.end, 36).unwrap();
-    g.advance_to(c.time()).unwrap();
-    let (a, b) = (c.snapshot(), g.snapshot());
-    let mut w: Vec<(f64, usize)> = (0..a.id.len()).map(|i| ((a.vel[i] - b.vel[i]).length(), i)).collect();
-    w.sort_by(|x, y| y.0.total_cmp(&x.0));
-    for &(d, i) in w.iter().take(12) {
-        eprintln!("id {} dv {:.4} cpu pos {:?} vel {:?} rho {:.4} h {:.5} | gpu pos {:?} vel {:?} rho {:.4} h {:.5}", a.id[i], d, a.pos[i], a.vel[i], a.rho[i], a.h[i], b.pos[i], b.vel[i], b.rho[i], b.h[i]);
+    let mut k = perturbed_at_f32(&s);
+    for _ in 0..10 {
+        c.advance(s.spec.time.end, 20).unwrap();
+        g.advance_to(c.time()).unwrap();
+        k.advance_to(c.time()).unwrap();
+        let (cs, gs, ks) = (c.stats(), g.stats(), k.stats());
+        let grid = s.field_grid;
+        let cf = c.depth_field(&grid);
+        eprintln!("E t {:.3} cpu {:.6e} gpu {:.6e} ctl {:.6e} | L1 gpu {:.2e} ctl {:.2e} | maxv {:.3} {:.3} {:.3}", c.time(), cs.energy, gs.energy, ks.energy, rel_l1(&g.depth_field(&grid), &cf), rel_l1(&k.depth_field(&grid), &cf), cs.max_speed, gs.max_speed, ks.max_speed);
     }
 }
