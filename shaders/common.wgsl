@@ -84,9 +84,10 @@ struct Params {
     spacing2: f32,
     // Item count of passes whose size the host sets per call (probe points, statistics records).
     n_items: u32,
+    // Inflows (emit.wgsl) and the particle slots there are.
+    n_inflows: u32,
+    capacity: u32,
     pad0: u32,
-    pad1: u32,
-    pad2: u32,
 }
 
 struct Control {
@@ -125,9 +126,10 @@ struct Control {
     bad_y: f32,
     bad_step: u32,
     stable: f32,
-    pad0: u32,
-    pad1: u32,
-    pad2: u32,
+    // Simulated time at the batch start and since then (for hydrographs), the next particle id.
+    t_base: f32,
+    elapsed: f32,
+    next_id: u32,
 }
 
 @group(0) @binding(0) var<uniform> prm: Params;
@@ -163,6 +165,8 @@ struct Control {
 // Statistics: per-workgroup partial records, then the final record; speed histogram.
 @group(0) @binding(21) var<storage, read_write> partials: array<f32>;
 @group(0) @binding(22) var<storage, read_write> hist: array<atomic<u32>>;
+// Inflows, 16 words each (emit.wgsl), then hydrograph rows (t, Q) and queued points (x, y).
+@group(0) @binding(23) var<storage, read_write> emit: array<u32>;
 // Probe points (x, y) → (depth, speed).
 @group(1) @binding(0) var<storage, read_write> probe: array<vec4<f32>>;
 

@@ -52,6 +52,7 @@ fn step_begin() {
     dts[ctl.taken] = dt;
     ctl.taken += 1u;
     ctl.remaining = rem - dt;
+    ctl.elapsed += dt;
     // This step's grid: cells 1.25 × the largest h, within [h0, h_max] (CpuBackend::rebuild_sheet).
     let hmax = max(bitcast<f32>(atomicLoad(&ctl.hmax_bits)), prm.h0);
     let cell = clamp(1.25 * hmax, prm.h0, prm.h_max);

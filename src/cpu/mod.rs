@@ -518,34 +518,34 @@ impl CpuBackend {
         compact!(id, pos, prev, vel, acc, mass, rho, h, omega, z, vz, restraint);
     }
 
+    /// Rejection-samples a free point of inflow `f`'s region (64 tries) from the run's random
+    /// stream. The GPU backend draws its emission queue from the same sampler.
+    pub fn sample_emission_point(&mut self, f: usize) -> Option<DVec2> {
+        let reg = &self.inflows[f].inflow.region;
+        let (lo, hi) = reg.bbox();
+        for _ in 0..64 {
+            let q = lo + (hi - lo) * DVec2::new(rng::uniform(&mut self.rng), rng::uniform(&mut self.rng));
+            if reg.contains(q) && !self.blocked(q) {
+                return Some(q);
+            }
+        }
+        None
+    }
+
     fn emit(&mut self, dt: f64) {
         let a = self.spacing * self.spacing;
         let rw = self.prm.water_density as f64;
         let t0 = self.t;
         for f in 0..self.inflows.len() {
-            let (vp, reg, vel) = {
+            let (vp, vel) = {
                 let st = &mut self.inflows[f];
                 st.pending += st.inflow.hydrograph.volume(t0, t0 + dt);
-                (
-                    st.inflow.emit_depth * a,
-                    st.inflow.region.clone(),
-                    st.inflow.velocity,
-                )
+                (st.inflow.emit_depth * a, st.inflow.velocity)
             };
-            let (lo, hi) = reg.bbox();
             while self.inflows[f].pending >= vp {
-                // Rejection-sample a free point of the region.
-                let mut p = None;
-                for _ in 0..64 {
-                    let q = lo
-                        + (hi - lo)
-                            * DVec2::new(rng::uniform(&mut self.rng), rng::uniform(&mut self.rng));
-                    if reg.contains(q) && !self.blocked(q) {
-                        p = Some(q);
-                        break;
-                    }
-                }
-                let Some(p) = p else { break };
+                let Some(p) = self.sample_emission_point(f) else {
+                    break;
+                };
                 self.inflows[f].pending -= vp;
                 self.vol_in += vp;
                 self.emitted += 1;
@@ -1061,13 +1061,24 @@ impl CpuBackend {
         self.removed = c.removed;
     }
 
-    /// Emits the inflow volume of [t0, t0 + dt] as new particles appended to this backend's
-    /// arrays (with the same sampler and random stream as a CPU run).
-    pub fn emit_span(&mut self, t0: f64, dt: f64) {
-        let t = self.t;
-        self.t = t0;
-        self.emit(dt);
-        self.t = t;
+    /// Inflow volume asked for but not yet emitted, per inflow.
+    pub fn inflow_pending(&self) -> Vec<f64> {
+        self.inflows.iter().map(|f| f.pending).collect()
+    }
+
+    pub fn set_inflow_pending(&mut self, pending: &[f64]) {
+        for (f, p) in self.inflows.iter_mut().zip(pending) {
+            f.pending = *p;
+        }
+    }
+
+    /// The id the next emitted particle gets.
+    pub fn next_id(&self) -> u32 {
+        self.next_id
+    }
+
+    pub fn set_next_id(&mut self, id: u32) {
+        self.next_id = id;
     }
 
     /// Whether the scene has inflows (whose emission the GPU backend leaves to the host).

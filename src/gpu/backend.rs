@@ -13,13 +13,14 @@
 
 use super::context::GpuContext;
 use super::density::DensityPass;
+use super::emit::{self, EmitLayout, EmitPass};
 use super::forces::ForcesPass;
 use super::integrate::IntegratePass;
 use super::probe::ProbePass;
 use super::resident::{
     feature_constants, BatchHeader, Control, Features, Layouts, Resident, Sizes, StaticData,
     StepParams, HIST_BINS, HIST_LO, HIST_PER_OCTAVE, MAX_DIM, N_ITEMS_OFFSET, STAT_QUANTITIES,
-    STORAGE,
+    STORAGE, T_BASE_OFFSET,
 };
 use super::sort::SortPass;
 use super::stats::StatsPass;
@@ -30,6 +31,7 @@ use crate::error::{Error, Result};
 use crate::scene::region::Region;
 use crate::scene::{GridSpec, Scene};
 use glam::DVec2;
+use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
@@ -42,6 +44,7 @@ struct Passes {
     integrate: IntegratePass,
     stats: StatsPass,
     probe: ProbePass,
+    emit: EmitPass,
 }
 
 struct ProbeBuffer {
@@ -63,14 +66,25 @@ pub struct GpuBackend {
     boundary: Vec<[f32; 4]>,
     boundary_start: Vec<u32>,
     geo: Vec<[f32; 4]>,
+    emit_table: Vec<u32>,
+    emit_layout: EmitLayout,
+    /// Emission points drawn ahead on the host, per inflow (the device takes them in order).
+    queues: Vec<VecDeque<DVec2>>,
+    /// Points of each queue on the device now.
+    queued: Vec<u32>,
+    /// Particle volume of each inflow.
+    inflow_vp: Vec<f64>,
+    /// Most particles one step can emit.
+    emission_per_step: u32,
+    /// Emission counters restart at every upload; these are the totals before it.
+    emitted_base: u64,
+    vol_in_base: f64,
     /// Which buffer set holds the current state.
     parity: usize,
     /// Live particles after the last batch (an upper bound while a batch runs).
     n_alive: u32,
     n_sheet: u32,
     clock: Clock,
-    /// Inflow volume has been emitted up to this time.
-    emitted_until: f64,
     /// Removal counters restart at every upload; these are the totals before it.
     removed_base: u64,
     vol_out_base: f64,
@@ -201,7 +215,33 @@ impl GpuBackend {
                 u32::MAX / 4
             )));
         }
-        let batch_max = if host.has_inflows() { 8 } else { 64 };
+        let batch_max = 64;
+        // Room in each emission queue for several batches of the largest inflow.
+        let rate = host.emission_rate().max(1e-12);
+        let dt_guess = prm.cfl as f64 / rate;
+        let queue_capacity = scene
+            .inflows
+            .iter()
+            .map(|f| {
+                let per_step = f.hydrograph.max() * dt_guess / (f.emit_depth * dx * dx);
+                (8.0 * batch_max as f64 * per_step).ceil() as usize
+            })
+            .fold(1024, usize::max)
+            .min(1 << 20);
+        let (emit_table, emit_layout) =
+            emit::table(&scene.inflows, &host.inflow_pending(), dx, queue_capacity);
+        let inflow_vp: Vec<f64> = scene
+            .inflows
+            .iter()
+            .map(|f| f.emit_depth * dx * dx)
+            .collect();
+        let emission_per_step = scene
+            .inflows
+            .iter()
+            .zip(&inflow_vp)
+            .map(|(f, vp)| (f.hydrograph.max() * dt_guess / vp).ceil() as u64 + 2)
+            .sum::<u64>()
+            .min(u32::MAX as u64 / 4) as u32;
         let params = StepParams {
             sim: prm,
             tnx,
@@ -226,7 +266,9 @@ impl GpuBackend {
             mass_unit: (max_mass.max(1e-30) / (1u64 << 24) as f64) as f32,
             spacing2: (dx * dx) as f32,
             n_items: 0,
-            pad: [0; 3],
+            n_inflows: scene.inflows.len() as u32,
+            capacity,
+            pad: 0,
         };
         let sizes = Sizes {
             capacity,
@@ -236,6 +278,7 @@ impl GpuBackend {
             boundary: boundary.len() as u32,
             boundary_cells: (bnx * bny) as u32,
             geo: geo.len() as u32,
+            emit_words: emit_layout.words as u32,
         };
         let layouts = Layouts::new(&ctx)?;
         let res = Resident::new(
@@ -248,6 +291,7 @@ impl GpuBackend {
                 boundary: &boundary,
                 boundary_start: &boundary_start,
                 geo: &geo,
+                emit: &emit_table,
             },
         )?;
         let c = feature_constants(&features);
@@ -258,6 +302,7 @@ impl GpuBackend {
             integrate: IntegratePass::new(&ctx, &layouts, &c)?,
             stats: StatsPass::new(&ctx, &layouts, &c)?,
             probe: ProbePass::new(&ctx, &layouts, &c)?,
+            emit: EmitPass::new(&ctx, &layouts, &c)?,
         };
         let mut clock = host.clock();
         // The ledger starts from the masses the device holds (f32).
@@ -274,11 +319,18 @@ impl GpuBackend {
             boundary,
             boundary_start,
             geo,
+            queues: vec![VecDeque::new(); scene.inflows.len()],
+            queued: vec![0; scene.inflows.len()],
+            emit_table,
+            emit_layout,
+            inflow_vp,
+            emission_per_step,
+            emitted_base: 0,
+            vol_in_base: 0.0,
             parity: 0,
             n_alive: 0,
             n_sheet: 0,
             clock,
-            emitted_until: 0.0,
             removed_base: 0,
             vol_out_base: 0.0,
             batch_max,
@@ -397,6 +449,7 @@ impl GpuBackend {
         let parts = self.download()?;
         let mut sizes = self.res.sizes;
         sizes.capacity = (n as u64 * 2).min(u32::MAX as u64 / 2) as u32;
+        self.params.capacity = sizes.capacity;
         self.res = Resident::new(
             &self.ctx,
             &self.layouts,
@@ -407,6 +460,7 @@ impl GpuBackend {
                 boundary: &self.boundary,
                 boundary_start: &self.boundary_start,
                 geo: &self.geo,
+                emit: &self.emit_table,
             },
         )?;
         *self.probe.lock().expect("probe lock") = None;
@@ -451,6 +505,7 @@ impl GpuBackend {
         if n > self.res.sizes.capacity as usize {
             let mut sizes = self.res.sizes;
             sizes.capacity = (n as u64 * 2).min(u32::MAX as u64 / 2) as u32;
+            self.params.capacity = sizes.capacity;
             self.res = Resident::new(
                 &self.ctx,
                 &self.layouts,
@@ -461,6 +516,7 @@ impl GpuBackend {
                     boundary: &self.boundary,
                     boundary_start: &self.boundary_start,
                     geo: &self.geo,
+                    emit: &self.emit_table,
                 },
             )?;
             *self.probe.lock().expect("probe lock") = None;
@@ -485,11 +541,26 @@ impl GpuBackend {
             nblocks: (nx * ny + 2).div_ceil(256),
             accdt_bits: f32::MAX.to_bits(),
             hmax_bits: hmax.to_bits(),
+            next_id: self.host.get_mut().expect("host lock").next_id(),
             ..Default::default()
         };
         self.ctx
             .queue
             .write_buffer(&self.res.ctl, 0, bytemuck::bytes_of(&ctl));
+        // Emission records: pending volume as the host has it; counters and queues restart.
+        let pending = self.host.get_mut().expect("host lock").inflow_pending();
+        for (k, p) in pending.iter().enumerate() {
+            let at = 4 * (emit::RECORD * k) as u64;
+            self.ctx
+                .queue
+                .write_buffer(&self.res.emit, at, &(*p as f32).to_bits().to_le_bytes());
+            self.ctx.queue.write_buffer(
+                &self.res.emit,
+                at + 4 * 9,
+                bytemuck::cast_slice(&[0u32; 3]),
+            );
+            self.queued[k] = 0;
+        }
         // Sort once (set 0 → set 1) and prime the dt reductions with a kick of length 0.
         let mut enc = self.encoder();
         {
@@ -510,42 +581,88 @@ impl GpuBackend {
         self.n_sheet = c.n_sheet;
         self.removed_base = self.clock.removed;
         self.vol_out_base = self.clock.vol_out;
-        self.emitted_until = self.clock.t;
+        self.emitted_base = self.clock.emitted;
+        self.vol_in_base = self.clock.vol_in;
         Ok(())
     }
 
-    /// Emits the inflow volume since the last emission and appends it on the device.
-    fn emit_pending(&mut self) -> Result<()> {
-        let dt = self.clock.t - self.emitted_until;
-        let new = {
+    /// Tops up every emission queue on the device with points drawn on the host, and makes
+    /// room for the particles they may become. Returns the number of queued points.
+    fn refill_queues(&mut self) -> Result<u32> {
+        if self.queues.is_empty() {
+            return Ok(0);
+        }
+        let cap = self.emit_layout.queue_capacity;
+        {
             let host = self.host.get_mut().expect("host lock");
-            if !host.has_inflows() || dt <= 0.0 {
-                return Ok(());
+            for (f, q) in self.queues.iter_mut().enumerate() {
+                while q.len() < cap {
+                    match host.sample_emission_point(f) {
+                        Some(p) => q.push_back(p),
+                        None => break,
+                    }
+                }
             }
-            host.emit_span(self.emitted_until, dt);
-            let c = host.clock();
-            self.clock.vol_in = c.vol_in;
-            self.clock.emitted = c.emitted;
-            host.take_particles()
-        };
-        self.emitted_until = self.clock.t;
-        if new.is_empty() {
-            return Ok(());
         }
-        self.reserve(self.n_alive as usize + new.len())?;
-        self.write_particles(self.parity, self.n_alive, &new);
-        self.n_alive += new.len() as u32;
-        if !self.features.airborne && new.z.iter().any(|z| !z.is_nan()) {
-            return Err(Error::run("inflows emit falling water, which the GPU pipelines of this scene were not built for"));
+        let total: usize = self.queues.iter().map(|q| q.len()).sum();
+        self.reserve(self.n_alive as usize + total)?;
+        for (f, q) in self.queues.iter().enumerate() {
+            let pts: Vec<f32> = q.iter().flat_map(|p| [p.x as f32, p.y as f32]).collect();
+            let first = self.emit_layout.queue_first[f] as u64;
+            let queue = &self.ctx.queue;
+            if !pts.is_empty() {
+                queue.write_buffer(&self.res.emit, 4 * first, bytemuck::cast_slice(&pts));
+            }
+            let at = 4 * (emit::RECORD * f) as u64;
+            queue.write_buffer(
+                &self.res.emit,
+                at + 4 * 9,
+                bytemuck::cast_slice(&[q.len() as u32, 0]),
+            );
+            self.queued[f] = q.len() as u32;
         }
-        Ok(())
+        Ok(total as u32)
+    }
+
+    /// Takes the emission records read back after a batch: consumed points leave the queues;
+    /// pending volume, counts and the ledger's inflow follow the device.
+    fn take_emission(&mut self, records: &[u32]) {
+        let mut emitted = 0u64;
+        let mut vol_in = 0.0;
+        let mut pending = Vec::new();
+        for (f, q) in self.queues.iter_mut().enumerate() {
+            let r = &records[emit::RECORD * f..emit::RECORD * (f + 1)];
+            let taken = (r[10] as usize).min(q.len());
+            q.drain(..taken);
+            self.queued[f] -= taken as u32;
+            emitted += r[11] as u64;
+            vol_in += r[11] as f64 * self.inflow_vp[f];
+            pending.push(f32::from_bits(r[0]) as f64);
+        }
+        self.clock.emitted = self.emitted_base + emitted;
+        self.clock.vol_in = self.vol_in_base + vol_in;
+        self.host
+            .get_mut()
+            .expect("host lock")
+            .set_inflow_pending(&pending);
     }
 
     /// Records one step; returns the parity after it.
-    fn record_step(&self, pass: &mut wgpu::ComputePass, parity: usize, n: u32) -> usize {
+    /// `n` bounds the live particles, `queued` the emission queues.
+    fn record_step(
+        &self,
+        pass: &mut wgpu::ComputePass,
+        parity: usize,
+        n: u32,
+        queued: u32,
+    ) -> usize {
         let p = &self.passes;
         pass.set_bind_group(0, &self.res.groups[parity], &[]);
         p.integrate.record_begin(pass, n, MAX_DIM);
+        if !self.queues.is_empty() {
+            p.emit.record(pass);
+        }
+        let n = n + queued;
         p.sort.record(pass, &self.res, n, MAX_DIM);
         pass.set_bind_group(0, &self.res.groups[1 - parity], &[]);
         p.density.record(pass, n, MAX_DIM);
@@ -563,9 +680,10 @@ impl GpuBackend {
             quantity: "GPU device".into(),
             value: e.to_string(),
         };
-        if let Err(e) = self.emit_pending() {
-            return Err(fail(self, e));
-        }
+        let queued = match self.refill_queues() {
+            Ok(q) => q,
+            Err(e) => return Err(fail(self, e)),
+        };
         let header = BatchHeader {
             remaining: (target - self.clock.t) as f32,
             dt: 0.0,
@@ -579,6 +697,11 @@ impl GpuBackend {
         self.ctx
             .queue
             .write_buffer(&self.res.ctl, 0, bytemuck::bytes_of(&header));
+        self.ctx.queue.write_buffer(
+            &self.res.ctl,
+            T_BASE_OFFSET,
+            bytemuck::cast_slice(&[self.clock.t as f32, 0.0]),
+        );
         let mut enc = self.encoder();
         let mut parity = self.parity;
         {
@@ -586,14 +709,38 @@ impl GpuBackend {
                 label: Some("steps"),
                 timestamp_writes: None,
             });
+            // The dispatches cover what each step may emit: dt never exceeds C·h0/c_emit
+            // (the emission-rate floor), so a step emits at most `per_step` particles.
+            let per_step = queued.min(self.emission_per_step);
+            let mut bound = self.n_alive;
             for _ in 0..budget {
-                parity = self.record_step(&mut pass, parity, self.n_alive);
+                parity = self.record_step(&mut pass, parity, bound, per_step);
+                bound = (bound + per_step).min(self.n_alive + queued);
             }
         }
-        let (c, dts) = match self.read_control(enc, budget) {
+        let records = (emit::RECORD * self.queues.len()) as u64;
+        let out = self.finish_and_read(
+            enc,
+            &[
+                (&self.res.ctl, 0, std::mem::size_of::<Control>() as u64),
+                (&self.res.dts, 0, 4 * budget as u64),
+                (&self.res.emit, 0, 4 * records),
+            ],
+        );
+        let out = match out {
             Ok(x) => x,
             Err(e) => return Err(fail(self, e)),
         };
+        let c: Control = bytemuck::pod_read_unaligned(&out[0]);
+        let dts: Vec<f32> = bytemuck::pod_collect_to_vec(&out[1]);
+        if records > 0 {
+            let r: Vec<u32> = bytemuck::pod_collect_to_vec(&out[2]);
+            self.take_emission(&r);
+        }
+        self.host
+            .get_mut()
+            .expect("host lock")
+            .set_next_id(c.next_id);
         self.parity = parity;
         let step0 = self.clock.step;
         let t0 = self.clock.t;
@@ -1042,11 +1189,7 @@ impl Backend for GpuBackend {
         };
         let mut host = self.host.lock().expect("host lock");
         host.set_particles(parts);
-        let mut c = self.clock;
-        let hc = host.clock();
-        c.vol_in = hc.vol_in;
-        c.emitted = hc.emitted;
-        host.set_clock(c);
+        host.set_clock(self.clock);
         let bytes = host.save_state();
         host.take_particles();
         bytes
@@ -1059,6 +1202,10 @@ impl Backend for GpuBackend {
             self.clock = host.clock();
             host.take_particles()
         };
+        // Points drawn before the restored random stream are not this run's.
+        for q in &mut self.queues {
+            q.clear();
+        }
         self.upload(&parts).map_err(|e| e.to_string())
     }
 }

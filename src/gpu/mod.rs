@@ -3,7 +3,7 @@
 //! - [`context`]: adapter selection and the device;
 //! - [`resident`]: the parameter/control blocks, the buffers and the one shared binding table;
 //! - one pass per WGSL file, each with its Rust owner: [`sort`] (`shaders/sort.wgsl`),
-//!   [`density`], [`forces`], [`integrate`], [`stats`], [`probe`]; `shaders/common.wgsl` is the
+//!   [`density`], [`forces`], [`integrate`], [`emit`], [`stats`], [`probe`]; `shaders/common.wgsl` is the
 //!   header every pass is compiled with;
 //! - [`backend`]: [`GpuBackend`], which records batches of steps and implements
 //!   [`crate::backend::Backend`].
@@ -11,6 +11,7 @@
 pub mod backend;
 pub mod context;
 pub mod density;
+pub mod emit;
 pub mod forces;
 pub mod integrate;
 pub mod probe;
@@ -27,6 +28,7 @@ pub fn shader_sources() -> Vec<(&'static str, String)> {
     [
         ("sort.wgsl", include_str!("../../shaders/sort.wgsl")),
         ("density.wgsl", include_str!("../../shaders/density.wgsl")),
+        ("emit.wgsl", include_str!("../../shaders/emit.wgsl")),
         ("forces.wgsl", include_str!("../../shaders/forces.wgsl")),
         ("integrate.wgsl", include_str!("../../shaders/integrate.wgsl")),
         ("stats.wgsl", include_str!("../../shaders/stats.wgsl")),

@@ -45,11 +45,16 @@ pub struct StepParams {
     pub mass_unit: f32,
     pub spacing2: f32,
     pub n_items: u32,
-    pub pad: [u32; 3],
+    pub n_inflows: u32,
+    pub capacity: u32,
+    pub pad: u32,
 }
 
 /// Byte offset of `n_items` in [`StepParams`] (the host rewrites it per probe/stats call).
 pub const N_ITEMS_OFFSET: u64 = std::mem::offset_of!(StepParams, n_items) as u64;
+
+/// Byte offset of `t_base` in [`Control`] (followed by `elapsed`), written before each batch.
+pub const T_BASE_OFFSET: u64 = std::mem::offset_of!(Control, t_base) as u64;
 
 /// The control block (`Control` in common.wgsl).
 #[repr(C)]
@@ -84,7 +89,9 @@ pub struct Control {
     pub bad_y: f32,
     pub bad_step: u32,
     pub stable: f32,
-    pub pad: [u32; 3],
+    pub t_base: f32,
+    pub elapsed: f32,
+    pub next_id: u32,
 }
 
 /// The first eight words of [`Control`], which the host writes before every batch.
@@ -114,6 +121,8 @@ pub struct Sizes {
     pub boundary: u32,
     pub boundary_cells: u32,
     pub geo: u32,
+    /// Words of the emission table (emit.wgsl).
+    pub emit_words: u32,
 }
 
 /// Workgroups per dispatch dimension (WebGPU's guaranteed minimum; larger dispatches use y).
@@ -169,6 +178,7 @@ impl Sizes {
                 4 * STAT_QUANTITIES as u64 * (self.stat_records() as u64 + 1),
             ),
             ("speed histogram", 4 * HIST_BINS as u64),
+            ("emission", 4 * self.emit_words.max(4) as u64),
         ]);
         v
     }
@@ -207,9 +217,9 @@ impl Sizes {
             }
         }
         let per_stage = limits.max_storage_buffers_per_shader_stage;
-        if per_stage < 23 {
+        if per_stage < 24 {
             return Err(Error::bad(format!(
-                "the GPU backend binds 23 storage buffers per pass; this adapter allows {per_stage} (max_storage_buffers_per_shader_stage)"
+                "the GPU backend binds 24 storage buffers per pass; this adapter allows {per_stage} (max_storage_buffers_per_shader_stage)"
             )));
         }
         if limits.max_compute_workgroups_per_dimension < MAX_DIM {
@@ -244,6 +254,7 @@ pub struct StaticData<'a> {
     pub boundary: &'a [[f32; 4]],
     pub boundary_start: &'a [u32],
     pub geo: &'a [[f32; 4]],
+    pub emit: &'a [u32],
 }
 
 /// The bind-group and pipeline layouts every pass shares (built once per device).
@@ -281,7 +292,7 @@ impl Layouts {
                 },
                 count: None,
             }];
-            entries.extend((1..=22).map(storage_entry));
+            entries.extend((1..=23).map(storage_entry));
             let step = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("freshet step"),
                 entries: &entries,
@@ -326,6 +337,7 @@ pub struct Resident {
     pub geo: wgpu::Buffer,
     pub partials: wgpu::Buffer,
     pub hist: wgpu::Buffer,
+    pub emit: wgpu::Buffer,
     pub groups: [wgpu::BindGroup; 2],
 }
 
@@ -393,9 +405,10 @@ impl Resident {
                 4 * STAT_QUANTITIES as u64 * (sizes.stat_records() as u64 + 1),
             );
             let hist = buf("histogram", 4 * HIST_BINS as u64);
+            let emit = init("emission", bytemuck::cast_slice(data.emit));
             let group = |k: usize| {
                 let (cur, other) = (&sets[k], &sets[1 - k]);
-                let bufs: [&wgpu::Buffer; 23] = [
+                let bufs: [&wgpu::Buffer; 24] = [
                     &params_buf,
                     &ctl,
                     &dts,
@@ -419,6 +432,7 @@ impl Resident {
                     &geo,
                     &partials,
                     &hist,
+                    &emit,
                 ];
                 let entries: Vec<wgpu::BindGroupEntry> = bufs
                     .iter()
@@ -451,6 +465,7 @@ impl Resident {
                 geo,
                 partials,
                 hist,
+                emit,
                 groups,
             }
         })
