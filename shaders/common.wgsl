@@ -223,6 +223,42 @@ fn kernel_dw_dh(r: f32, h: f32) -> f32 {
     return -7.0 / (PI * h * h * h) * (2.0 * f + q * fq);
 }
 
+// Per-support constants of W and ∂W/∂h, so that neighbour loops multiply instead of divide.
+struct Support {
+    h: f32,
+    inv_h: f32,
+    cw: f32,
+    cd: f32,
+    cd2: f32,
+}
+
+fn support(h: f32) -> Support {
+    if (KERNEL == 0u) {
+        let h2 = h * h;
+        let h4 = h2 * h2;
+        let h8 = h4 * h4;
+        return Support(h, 1.0 / h, 4.0 / (PI * h8), 24.0 * h / (PI * h8), -32.0 / (PI * h8 * h));
+    }
+    return Support(h, 1.0 / h, 7.0 / (PI * h * h), -7.0 / (PI * h * h * h), 0.0);
+}
+
+// (W(r, h), ∂W/∂h) for the support `s` (kernel_w and kernel_dw_dh in one).
+fn w_dwdh(r: f32, s: Support) -> vec2<f32> {
+    if (r >= s.h) {
+        return vec2<f32>(0.0);
+    }
+    if (KERNEL == 0u) {
+        let d = s.h * s.h - r * r;
+        let d2 = d * d;
+        return vec2<f32>(s.cw * d2 * d, s.cd * d2 + s.cd2 * d2 * d);
+    }
+    let q = r * s.inv_h;
+    let a = 1.0 - q;
+    let a3 = a * a * a;
+    let f = a3 * a * (1.0 + 4.0 * q);
+    return vec2<f32>(s.cw * f, s.cd * (2.0 * f - 20.0 * q * q * a3));
+}
+
 // ∇W(x_ij, h) = grad_factor(r, h) x_ij.
 fn grad_factor(r: f32, h: f32) -> f32 {
     if (r >= h || r <= 0.0) {
@@ -341,18 +377,27 @@ fn n_images() -> u32 {
     return 1u;
 }
 
+// Neighbour loops visit the cells within REACH of a point's cell: cells are 1/REACH of the
+// search radius, which bounds every h (smaller cells, fewer candidates to reject).
+const REACH: i32 = 2;
+
+fn radius() -> f32 {
+    return ctl.cell * f32(REACH);
+}
+
 // Grid cell of a point (unclamped; neighbour loops clip to the grid).
 fn cell_of(p: vec2<f32>) -> vec2<i32> {
     return vec2<i32>(floor(p / ctl.cell));
 }
 
-// The slots of grid row `cy` between columns cx - 1 and cx + 1, as [start, end); empty outside.
+// The slots of grid row `cy` between columns cx − REACH and cx + REACH, as [start, end); empty
+// outside the grid.
 fn row_span(cx: i32, cy: i32) -> vec2<u32> {
     if (cy < 0 || cy >= i32(ctl.ny)) {
         return vec2<u32>(0u, 0u);
     }
-    let a = max(cx - 1, 0);
-    let b = min(cx + 1, i32(ctl.nx) - 1);
+    let a = max(cx - REACH, 0);
+    let b = min(cx + REACH, i32(ctl.nx) - 1);
     if (a > b) {
         return vec2<u32>(0u, 0u);
     }

@@ -6,21 +6,20 @@
 // (Σ m_j W, Σ m_j ∂W/∂h, Σ V_k W, Σ V_k ∂W/∂h) at x for support h.
 fn sums(x: vec2<f32>, h: f32) -> vec4<f32> {
     var s = vec4<f32>(0.0);
+    let k = support(h);
     for (var e = 0u; e < n_images(); e++) {
-        let im = image(e, x, ctl.cell);
+        let im = image(e, x, radius());
         if (im.x == 0.0) {
             continue;
         }
         let q = im.xy * x + im.zw;
         let c = cell_of(q);
-        for (var dy = -1; dy <= 1; dy++) {
+        for (var dy = -REACH; dy <= REACH; dy++) {
             let span = row_span(c.x, c.y + dy);
             for (var j = span.x; j < span.y; j++) {
                 let r = distance(q, pv[j].xy);
                 if (r < h) {
-                    let m = mr[j].x;
-                    s.x += m * kernel_w(r, h);
-                    s.y += m * kernel_dw_dh(r, h);
+                    s += vec4<f32>(mr[j].x * w_dwdh(r, k), 0.0, 0.0);
                 }
             }
         }
@@ -34,14 +33,14 @@ fn sums(x: vec2<f32>, h: f32) -> vec4<f32> {
 // (Σ V_k W, Σ V_k ∂W/∂h) over boundary particles.
 fn boundary_sums(x: vec2<f32>, h: f32) -> vec2<f32> {
     var s = vec2<f32>(0.0);
+    let kc = support(h);
     for (var dy = -1; dy <= 1; dy++) {
         let span = bnd_span(x, dy);
         for (var k = span.x; k < span.y; k++) {
             let b = bnd[k];
             let r = distance(x, b.xy);
             if (r < h) {
-                s.x += b.z * kernel_w(r, h);
-                s.y += b.z * kernel_dw_dh(r, h);
+                s += b.z * w_dwdh(r, kc);
             }
         }
     }
@@ -75,8 +74,8 @@ fn density(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     let x = pv[i].xy;
     let m = mr[i].x;
     let h_lo = prm.h_min;
-    let h_hi = min(prm.h_max, ctl.cell);
-    var h = min(prm.h0, ctl.cell);
+    let h_hi = min(prm.h_max, radius());
+    var h = min(prm.h0, radius());
     var omega = 1.0;
     var rd = vec2<f32>(0.0);
     if (SMOOTHING == 0u) {

@@ -16,13 +16,13 @@ fn wave_speed(rho: f32) -> f32 {
 fn sheet_depth(x: vec2<f32>) -> f32 {
     var d = 0.0;
     for (var e = 0u; e < n_images(); e++) {
-        let im = image(e, x, ctl.cell);
+        let im = image(e, x, radius());
         if (im.x == 0.0) {
             continue;
         }
         let q = im.xy * x + im.zw;
         let c = cell_of(q);
-        for (var dy = -1; dy <= 1; dy++) {
+        for (var dy = -REACH; dy <= REACH; dy++) {
             let span = row_span(c.x, c.y + dy);
             for (var j = span.x; j < span.y; j++) {
                 let r = distance(q, pv[j].xy);
@@ -61,7 +61,7 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     let eta_i = bed_i.x + ri / rw;
     var a = vec2<f32>(0.0, 0.0);
     for (var e = 0u; e < n_images(); e++) {
-        let im = image(e, pi, ctl.cell);
+        let im = image(e, pi, radius());
         if (im.x == 0.0) {
             continue;
         }
@@ -71,7 +71,7 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
         let vq = s * vi;
         var b = vec2<f32>(0.0, 0.0);
         let c = cell_of(q);
-        for (var dy = -1; dy <= 1; dy++) {
+        for (var dy = -REACH; dy <= REACH; dy++) {
             let span = row_span(c.x, c.y + dy);
             for (var j = span.x; j < span.y; j++) {
                 if (e == 0u && j == i) {

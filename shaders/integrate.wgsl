@@ -53,9 +53,10 @@ fn step_begin() {
     ctl.taken += 1u;
     ctl.remaining = rem - dt;
     ctl.elapsed += dt;
-    // This step's grid: cells 1.25 × the largest h, within [h0, h_max] (CpuBackend::rebuild_sheet).
+    // This step's search radius: 1.25 × the largest h, within [h0, h_max], as the CPU's grid
+    // cell (CpuBackend::rebuild_sheet); the grid's cells are 1/REACH of it.
     let hmax = max(bitcast<f32>(atomicLoad(&ctl.hmax_bits)), prm.h0);
-    let cell = clamp(1.25 * hmax, prm.h0, prm.h_max);
+    let cell = clamp(1.25 * hmax, prm.h0, prm.h_max) / f32(REACH);
     ctl.cell = cell;
     ctl.nx = max(u32(ceil(prm.width / cell)), 1u);
     ctl.ny = max(u32(ceil(prm.height / cell)), 1u);

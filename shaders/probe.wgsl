@@ -12,13 +12,13 @@ fn probe_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     var den = 0.0;
     var num = 0.0;
     for (var e = 0u; e < n_images(); e++) {
-        let im = image(e, x, ctl.cell);
+        let im = image(e, x, radius());
         if (im.x == 0.0) {
             continue;
         }
         let q = im.xy * x + im.zw;
         let c = cell_of(q);
-        for (var dy = -1; dy <= 1; dy++) {
+        for (var dy = -REACH; dy <= REACH; dy++) {
             let span = row_span(c.x, c.y + dy);
             for (var j = span.x; j < span.y; j++) {
                 let r = distance(q, pv[j].xy);

@@ -42,13 +42,13 @@ fn identity(q: u32) -> f32 {
 fn neighbour_count(x: vec2<f32>, h: f32) -> u32 {
     var n = 0u;
     for (var e = 0u; e < n_images(); e++) {
-        let im = image(e, x, ctl.cell);
+        let im = image(e, x, radius());
         if (im.x == 0.0) {
             continue;
         }
         let q = im.xy * x + im.zw;
         let c = cell_of(q);
-        for (var dy = -1; dy <= 1; dy++) {
+        for (var dy = -REACH; dy <= REACH; dy++) {
             let span = row_span(c.x, c.y + dy);
             for (var j = span.x; j < span.y; j++) {
                 let r = distance(q, pv[j].xy);

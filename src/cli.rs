@@ -38,8 +38,9 @@ pub struct RunArgs {
     pub scene: Option<PathBuf>,
     #[command(flatten)]
     pub scene_args: SceneArgs,
-    #[arg(long, value_enum, default_value = "auto")]
-    pub backend: BackendChoice,
+    /// Solver backend [default: auto; on --resume, the backend the run was started on].
+    #[arg(long, value_enum)]
+    pub backend: Option<BackendChoice>,
     /// Parent directory of run directories.
     #[arg(long, default_value = "out")]
     pub out: PathBuf,

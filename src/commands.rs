@@ -20,7 +20,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
                 set: vec![],
                 seed: None,
             },
-            backend: BackendChoice::Auto,
+            backend: None,
             out: "out".into(),
             until: None,
             headless: false,
@@ -110,7 +110,14 @@ fn cmd_run(a: RunArgs) -> Result<()> {
             a.checkpoint_minutes
         )));
     }
-    let mut backend = make_backend(&scene, a.backend)?;
+    // A resumed run stays on the backend it was started on (a CPU run then continues bit for
+    // bit) unless --backend says otherwise; checkpoints are the same format for both.
+    let choice = a.backend.unwrap_or_else(|| match &resume {
+        Some(r) if r.checkpoint.header.backend.starts_with("cpu") => BackendChoice::Cpu,
+        Some(r) if r.checkpoint.header.backend.starts_with("gpu") => BackendChoice::Gpu,
+        _ => BackendChoice::Auto,
+    });
+    let mut backend = make_backend(&scene, choice)?;
     let tty = std::io::stdout().is_terminal() && std::io::stdin().is_terminal() && !a.headless;
     let opts = RunOptions {
         out: a.out.clone(),

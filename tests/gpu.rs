@@ -4,6 +4,12 @@
 
 mod common;
 use freshet::backend::{Backend, FrameStats};
+use freshet::cli::BackendChoice;
+use freshet::model::analytic::Stoker;
+use freshet::validation::{
+    dam_break_l1, dam_of, front_position, simulate_on, thacker_l1, Outcome, THACKER_PLANAR,
+    THACKER_RADIAL,
+};
 use freshet::cpu::CpuBackend;
 use freshet::gpu::{GpuBackend, GpuContext};
 use freshet::scene::Scene;
@@ -238,21 +244,61 @@ fn shipped_scenes_agree_after_200_steps() {
     }
 }
 
+/// A validation scene on the GPU backend (None without an adapter outside CI).
+fn on_gpu(file: &str, sets: &[&str], t: f64) -> Option<(Scene, Outcome)> {
+    context()?;
+    let s = common::scene(file, sets);
+    let o = simulate_on(&s, t, BackendChoice::Gpu).unwrap();
+    assert!(o.stats.ledger_error <= 1e-6 && o.stats.nan_count == 0, "{file}");
+    Some((s, o))
+}
+
+/// The analytic acceptance limits of the CPU backend hold on the GPU backend.
 #[test]
-#[ignore]
-fn debug_energy() {
-    let f = std::env::var("SCENE").unwrap_or("noisy_restraint.toml".into());
-    let s = fixed_step_scene(&f);
-    let Some(mut g) = gpu(&s) else { return };
-    let mut c = CpuBackend::new(&s);
-    let mut k = perturbed_at_f32(&s);
-    for _ in 0..10 {
-        c.advance(s.spec.time.end, 20).unwrap();
-        g.advance_to(c.time()).unwrap();
-        k.advance_to(c.time()).unwrap();
-        let (cs, gs, ks) = (c.stats(), g.stats(), k.stats());
-        let grid = s.field_grid;
-        let cf = c.depth_field(&grid);
-        eprintln!("E t {:.3} cpu {:.6e} gpu {:.6e} ctl {:.6e} | L1 gpu {:.2e} ctl {:.2e} | maxv {:.3} {:.3} {:.3}", c.time(), cs.energy, gs.energy, ks.energy, rel_l1(&g.depth_field(&grid), &cf), rel_l1(&k.depth_field(&grid), &cf), cs.max_speed, gs.max_speed, ks.max_speed);
+fn gpu_dam_breaks_meet_the_acceptance_limits() {
+    let Some((s, o)) = on_gpu("ritter.toml", &[], 6.0) else {
+        return;
+    };
+    let e = dam_break_l1(&s, &o, 6.0);
+    eprintln!("gpu ritter: relative L1 {e:.5} ({:.1} s)", o.wall_s);
+    assert!(e <= 0.03, "ritter L1 {e}");
+    let (s, o) = on_gpu("stoker.toml", &[], 6.0).unwrap();
+    let e = dam_break_l1(&s, &o, 6.0);
+    let (x0, hl, hr) = dam_of(&s);
+    let st = Stoker::new(x0, hl, hr, 9.81);
+    let shock = front_position(&o, 0.5 * (hr + st.middle_depth()));
+    eprintln!("gpu stoker: relative L1 {e:.5}, shock at {shock:.4} m ({:.1} s)", o.wall_s);
+    assert!(e <= 0.03, "stoker L1 {e}");
+    assert!((shock - st.shock(6.0)).abs() <= 0.1, "shock at {shock}");
+}
+
+#[test]
+fn gpu_thacker_meets_the_acceptance_limits() {
+    for (file, period, planar) in [
+        ("thacker_radial.toml", THACKER_RADIAL.period(), false),
+        ("thacker_planar.toml", THACKER_PLANAR.period(), true),
+    ] {
+        let Some((_, o)) = on_gpu(file, &[], period) else {
+            return;
+        };
+        let e = thacker_l1(&o, period, planar);
+        eprintln!("gpu {file}: relative L1 at T {e:.5} ({:.1} s)", o.wall_s);
+        assert!(e <= 0.10, "{file}: {e}");
+    }
+}
+
+/// The balanced bed keeps the SWASHES lakes at rest for 100 s in f32 too (the CPU limits:
+/// 1e-4 m/s immersed, 1e-3 m/s emerged).
+#[test]
+fn gpu_lakes_stay_at_rest() {
+    for (file, limit) in [("lake_immersed.toml", 1e-4), ("lake_emerged.toml", 1e-3)] {
+        let Some((_, o)) = on_gpu(file, &[], 100.0) else {
+            return;
+        };
+        eprintln!(
+            "gpu {file}: max speed at 100 s {:.3e} m/s ({:.1} s)",
+            o.stats.max_speed, o.wall_s
+        );
+        assert!(o.stats.max_speed <= limit, "{file}: {}", o.stats.max_speed);
     }
 }

@@ -1,20 +1,21 @@
-//! Every shipped scene: runs, conserves volume to 1e-6, produces no NaN, keeps particles out of
-//! obstacles; the restraint A/B of the paper's Fig. 8; the plan only holds what a scene uses.
+//! Every shipped scene, on the CPU and (with an adapter) the GPU backend: runs, conserves volume
+//! to 1e-6, produces no NaN, keeps particles out of obstacles; the restraint A/B of the paper's
+//! Fig. 8; falling water, inflows and open edges; the plan only holds what a scene uses.
 
 mod common;
-use common::{scene, scenes_dir};
-use freshet::backend::Backend;
+use common::{backend, backends, scene, scenes_dir};
+use freshet::cli::BackendChoice;
 use freshet::cpu::CpuBackend;
 use freshet::model::plan::Plan;
 
 /// Runs frame by frame and checks the invariants at each frame. Returns mean density spread and
 /// mean p99 speed over frames after the first.
-fn run_checked(file: &str, sets: &[&str], until: Option<f64>) -> (f64, f64) {
+fn run_checked(file: &str, sets: &[&str], until: Option<f64>, on: BackendChoice) -> (f64, f64) {
     let s = scene(file, sets);
     let started = std::time::Instant::now();
-    let mut b = CpuBackend::new(&s);
+    let mut b = backend(&s, on);
     let end = until.unwrap_or(s.spec.time.end).min(s.spec.time.end);
-    eprintln!("{file}: running to t = {end} s");
+    eprintln!("{file} ({on:?}): running to t = {end} s");
     let every = s.spec.time.output_every;
     let (mut spread, mut p99, mut n) = (0.0, 0.0, 0);
     let mut t = 0.0;
@@ -43,7 +44,7 @@ fn run_checked(file: &str, sets: &[&str], until: Option<f64>) -> (f64, f64) {
         n += 1;
     }
     eprintln!(
-        "{file}: {} steps in {:.1} s",
+        "{file} ({on:?}): {} steps in {:.1} s",
         b.steps(),
         started.elapsed().as_secs_f64()
     );
@@ -87,31 +88,39 @@ fn every_shipped_scene_keeps_its_invariants() {
         } else {
             None
         };
-        run_checked(f, &[], until);
+        for on in backends() {
+            run_checked(f, &[], until, on);
+        }
     }
 }
 
 #[test]
 fn restraint_lowers_density_spread_and_p99_speed() {
-    let (spread_on, p99_on) = run_checked(
-        "noisy_restraint.toml",
-        &["model.restraint.enabled=true"],
-        None,
-    );
-    let (spread_off, p99_off) = run_checked(
-        "noisy_restraint.toml",
-        &["model.restraint.enabled=false"],
-        None,
-    );
-    eprintln!("restraint on: mean density spread {spread_on:.4}, mean p99 speed {p99_on:.3} m/s");
-    eprintln!(
-        "restraint off: mean density spread {spread_off:.4}, mean p99 speed {p99_off:.3} m/s"
-    );
-    assert!(
-        spread_on < spread_off,
-        "density spread {spread_on} !< {spread_off}"
-    );
-    assert!(p99_on < p99_off, "p99 speed {p99_on} !< {p99_off}");
+    for on in backends() {
+        let (spread_on, p99_on) = run_checked(
+            "noisy_restraint.toml",
+            &["model.restraint.enabled=true"],
+            None,
+            on,
+        );
+        let (spread_off, p99_off) = run_checked(
+            "noisy_restraint.toml",
+            &["model.restraint.enabled=false"],
+            None,
+            on,
+        );
+        eprintln!(
+            "{on:?}: restraint on: mean density spread {spread_on:.4}, mean p99 speed {p99_on:.3} m/s"
+        );
+        eprintln!(
+            "{on:?}: restraint off: mean density spread {spread_off:.4}, mean p99 speed {p99_off:.3} m/s"
+        );
+        assert!(
+            spread_on < spread_off,
+            "{on:?}: density spread {spread_on} !< {spread_off}"
+        );
+        assert!(p99_on < p99_off, "{on:?}: p99 speed {p99_on} !< {p99_off}");
+    }
 }
 
 #[test]
@@ -165,11 +174,17 @@ fn the_plan_holds_only_what_a_scene_uses() {
 
 #[test]
 fn airborne_water_falls_and_joins_the_sheet() {
+    for on in backends() {
+        airborne_on(on);
+    }
+}
+
+fn airborne_on(on: BackendChoice) {
     let s = scene(
         "default.toml",
         &["water.0.drop_height=5.0", "time.end=4.0", "time.fields=[]"],
     );
-    let mut b = CpuBackend::new(&s);
+    let mut b = backend(&s, on);
     let st0 = b.stats();
     assert!(st0.airborne > 0 && st0.active == 0);
     b.advance_to(0.5).unwrap();
@@ -185,6 +200,12 @@ fn airborne_water_falls_and_joins_the_sheet() {
 
 #[test]
 fn inflow_emits_its_discharge_and_open_edges_remove_water() {
+    for on in backends() {
+        inflow_on(on);
+    }
+}
+
+fn inflow_on(on: BackendChoice) {
     let text = r#"
 [terrain]
 kind = "slope"
@@ -211,9 +232,13 @@ emit_depth = 0.1
         &[],
     )
     .unwrap();
-    let mut b = CpuBackend::new(&s);
+    let mut b = backend(&s, on);
     b.advance_to(20.0).unwrap();
     let st = b.stats();
+    eprintln!(
+        "{on:?}: in {} m³ ({} particles), out {} m³ ({}), ledger {:.1e}",
+        st.volume_in, st.emitted, st.volume_out, st.removed, st.ledger_error
+    );
     // 10 m³ asked for; emitted to within one particle volume (0.004 m³).
     assert!(
         (st.volume_in - 10.0).abs() <= 0.004 + 1e-9,

@@ -36,6 +36,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
 const SHEET: f32 = -3.0e38;
+/// Grid cells per search radius (`REACH` in common.wgsl).
+const GRID_REACH: u32 = 2;
 
 struct Passes {
     sort: SortPass,
@@ -206,7 +208,7 @@ impl GpuBackend {
         }
         let capacity = (expected.ceil() as u64 + 256).min(u32::MAX as u64 / 2) as u32;
         let (fixed_dt, substep) = host.dt_rule();
-        let h0 = prm.h0 as f64;
+        let h0 = prm.h0 as f64 / GRID_REACH as f64;
         let max_cells = ((prm.width as f64 / h0).ceil().max(1.0)
             * (prm.height as f64 / h0).ceil().max(1.0)) as u64;
         if max_cells > u32::MAX as u64 / 4 {
@@ -527,7 +529,7 @@ impl GpuBackend {
             .filter(|&i| parts.z[i].is_nan())
             .map(|i| parts.h[i])
             .fold(prm.h0 as f64, f64::max) as f32;
-        let cell = (1.25 * hmax).clamp(prm.h0, prm.h_max);
+        let cell = (1.25 * hmax).clamp(prm.h0, prm.h_max) / GRID_REACH as f32;
         let nx = ((prm.width / cell).ceil() as u32).max(1);
         let ny = ((prm.height / cell).ceil() as u32).max(1);
         let ctl = Control {

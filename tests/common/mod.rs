@@ -30,3 +30,27 @@ pub fn data_dir() -> Option<PathBuf> {
         }
     }
 }
+
+/// The backends to run a backend-generic test on: the CPU, and the GPU when an adapter exists
+/// (under CI an adapter must exist: lavapipe).
+pub fn backends() -> Vec<freshet::cli::BackendChoice> {
+    use freshet::cli::BackendChoice;
+    let mut v = vec![BackendChoice::Cpu];
+    match freshet::gpu::GpuContext::new() {
+        Ok(Some(_)) => v.push(BackendChoice::Gpu),
+        other => {
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "CI: no GPU adapter ({:?}); lavapipe (mesa-vulkan-drivers) must be installed",
+                other.err()
+            );
+            eprintln!("no GPU adapter: CPU only");
+        }
+    }
+    v
+}
+
+/// A backend for `scene`.
+pub fn backend(scene: &Scene, choice: freshet::cli::BackendChoice) -> Box<dyn freshet::backend::Backend> {
+    freshet::commands::make_backend(scene, choice).unwrap_or_else(|e| panic!("{choice:?}: {e}"))
+}
