@@ -3,8 +3,8 @@
 use crate::backend::Backend;
 use crate::cli::{BackendChoice, Cli, Command, RunArgs, SceneArgs};
 use crate::cpu::CpuBackend;
-use crate::gpu::{GpuBackend, GpuContext};
 use crate::error::{Error, Result};
+use crate::gpu::{GpuBackend, GpuContext};
 use crate::model::plan::Plan;
 use crate::run::{run, Control, Event, RunOptions};
 use crate::scene::{Override, Scene};
@@ -45,9 +45,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             backend,
             out,
             json,
-        }) => {
-            crate::validation::cmd_validate(&scenes, &out, json.as_deref(), backend)
-        }
+        }) => crate::validation::cmd_validate(&scenes, &out, json.as_deref(), backend),
     }
 }
 

@@ -350,7 +350,15 @@ fn gpu_backend_runs_or_says_there_is_no_adapter() {
     std::fs::write(dir.path().join("s.toml"), GOOD).unwrap();
     let o = freshet(
         &[
-            "run", "s.toml", "--backend", "gpu", "--headless", "--out", "out", "--until", "0.2",
+            "run",
+            "s.toml",
+            "--backend",
+            "gpu",
+            "--headless",
+            "--out",
+            "out",
+            "--until",
+            "0.2",
         ],
         dir.path(),
     );

@@ -5,14 +5,14 @@
 mod common;
 use freshet::backend::{Backend, FrameStats};
 use freshet::cli::BackendChoice;
+use freshet::cpu::CpuBackend;
+use freshet::gpu::{GpuBackend, GpuContext};
 use freshet::model::analytic::Stoker;
+use freshet::scene::Scene;
 use freshet::validation::{
     dam_break_l1, dam_of, front_position, simulate_on, thacker_l1, Outcome, THACKER_PLANAR,
     THACKER_RADIAL,
 };
-use freshet::cpu::CpuBackend;
-use freshet::gpu::{GpuBackend, GpuContext};
-use freshet::scene::Scene;
 
 #[test]
 fn every_shader_validates_without_an_adapter() {
@@ -90,7 +90,9 @@ fn perturbed_at_f32(s: &Scene) -> CpuBackend {
     let mut p = c.take_particles();
     let mut seed = 0x9E37_79B9_7F4A_7C15u64;
     let mut jitter = |x: f64| {
-        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         let u = (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0;
         x * (1.0 + u * 2f64.powi(-24))
     };
@@ -196,7 +198,13 @@ fn one_step_from_the_same_state_agrees_on_every_shipped_scene() {
         let (cs, gs) = (c.stats(), g.stats());
         assert_eq!(cs.active, gs.active, "{file}");
         assert_eq!(cs.removed, gs.removed, "{file}");
-        close("neighbours", gs.neighbours_mean, cs.neighbours_mean, 1e-6, 0.0);
+        close(
+            "neighbours",
+            gs.neighbours_mean,
+            cs.neighbours_mean,
+            1e-6,
+            0.0,
+        );
         close("spread", gs.density_spread, cs.density_spread, 1e-3, 1e-7);
         close("volume", gs.volume, cs.volume, 1e-6, 0.0);
         close("energy", gs.energy, cs.energy, 1e-5, 0.0);
@@ -249,7 +257,10 @@ fn on_gpu(file: &str, sets: &[&str], t: f64) -> Option<(Scene, Outcome)> {
     context()?;
     let s = common::scene(file, sets);
     let o = simulate_on(&s, t, BackendChoice::Gpu).unwrap();
-    assert!(o.stats.ledger_error <= 1e-6 && o.stats.nan_count == 0, "{file}");
+    assert!(
+        o.stats.ledger_error <= 1e-6 && o.stats.nan_count == 0,
+        "{file}"
+    );
     Some((s, o))
 }
 
@@ -267,7 +278,10 @@ fn gpu_dam_breaks_meet_the_acceptance_limits() {
     let (x0, hl, hr) = dam_of(&s);
     let st = Stoker::new(x0, hl, hr, 9.81);
     let shock = front_position(&o, 0.5 * (hr + st.middle_depth()));
-    eprintln!("gpu stoker: relative L1 {e:.5}, shock at {shock:.4} m ({:.1} s)", o.wall_s);
+    eprintln!(
+        "gpu stoker: relative L1 {e:.5}, shock at {shock:.4} m ({:.1} s)",
+        o.wall_s
+    );
     assert!(e <= 0.03, "stoker L1 {e}");
     assert!((shock - st.shock(6.0)).abs() <= 0.1, "shock at {shock}");
 }

@@ -524,7 +524,8 @@ impl CpuBackend {
         let reg = &self.inflows[f].inflow.region;
         let (lo, hi) = reg.bbox();
         for _ in 0..64 {
-            let q = lo + (hi - lo) * DVec2::new(rng::uniform(&mut self.rng), rng::uniform(&mut self.rng));
+            let q = lo
+                + (hi - lo) * DVec2::new(rng::uniform(&mut self.rng), rng::uniform(&mut self.rng));
             if reg.contains(q) && !self.blocked(q) {
                 return Some(q);
             }

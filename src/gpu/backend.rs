@@ -150,12 +150,11 @@ impl GpuBackend {
         let parts = host.take_particles();
         let prm = *host.params();
         let tf = host.terrain();
-        let terrain: Vec<[f32; 2]> = tf
-            .z
-            .iter()
-            .zip(&tf.nodata)
-            .map(|(z, nd)| [*z as f32, if *nd { 1.0 } else { 0.0 }])
-            .collect();
+        let terrain: Vec<[f32; 2]> =
+            tf.z.iter()
+                .zip(&tf.nodata)
+                .map(|(z, nd)| [*z as f32, if *nd { 1.0 } else { 0.0 }])
+                .collect();
         let (tnx, tny, tdx, tdy, has_nodata) =
             (tf.nx as u32, tf.ny as u32, tf.dx, tf.dy, tf.has_nodata());
         let hmax = prm.h_max as f64;
@@ -484,7 +483,12 @@ impl GpuBackend {
         for i in 0..n {
             let (p, v, pr, a) = (parts.pos[i], parts.vel[i], parts.prev[i], parts.acc[i]);
             pv.push(f32x4(p.x, p.y, v.x, v.y));
-            mr.push(f32x4(parts.mass[i], parts.rho[i], parts.h[i], parts.omega[i]));
+            mr.push(f32x4(
+                parts.mass[i],
+                parts.rho[i],
+                parts.h[i],
+                parts.omega[i],
+            ));
             let z = if parts.z[i].is_nan() {
                 SHEET
             } else {
@@ -575,7 +579,9 @@ impl GpuBackend {
                 .sort
                 .record(&mut pass, &self.res, n as u32, MAX_DIM);
             pass.set_bind_group(0, &self.res.groups[1], &[]);
-            self.passes.integrate.record_end(&mut pass, n as u32, MAX_DIM);
+            self.passes
+                .integrate
+                .record_end(&mut pass, n as u32, MAX_DIM);
         }
         let (c, _) = self.read_control(enc, 0)?;
         self.parity = 1;
@@ -778,7 +784,11 @@ impl GpuBackend {
         }
         if c.bad_count > 0 {
             let k = c.bad_step.clamp(1, taken.max(1)) as usize;
-            let t_bad = t0 + dts[..k.min(dts.len())].iter().map(|&d| d as f64).sum::<f64>();
+            let t_bad = t0
+                + dts[..k.min(dts.len())]
+                    .iter()
+                    .map(|&d| d as f64)
+                    .sum::<f64>();
             let (quantity, value) = match c.bad_kind {
                 1 => ("position", format!("DVec2({}, {})", c.bad_x, c.bad_y)),
                 2 => ("velocity", format!("DVec2({}, {}) m/s", c.bad_x, c.bad_y)),
@@ -901,11 +911,9 @@ impl GpuBackend {
     fn gpu_stats(&self) -> Result<FrameStats> {
         let n = self.n_alive;
         let records = StatsPass::records(n, MAX_DIM);
-        self.ctx.queue.write_buffer(
-            &self.res.params,
-            N_ITEMS_OFFSET,
-            &records.to_le_bytes(),
-        );
+        self.ctx
+            .queue
+            .write_buffer(&self.res.params, N_ITEMS_OFFSET, &records.to_le_bytes());
         let mut enc = self.encoder();
         enc.clear_buffer(&self.res.hist, 0, None);
         {

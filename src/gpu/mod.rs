@@ -30,7 +30,10 @@ pub fn shader_sources() -> Vec<(&'static str, String)> {
         ("density.wgsl", include_str!("../../shaders/density.wgsl")),
         ("emit.wgsl", include_str!("../../shaders/emit.wgsl")),
         ("forces.wgsl", include_str!("../../shaders/forces.wgsl")),
-        ("integrate.wgsl", include_str!("../../shaders/integrate.wgsl")),
+        (
+            "integrate.wgsl",
+            include_str!("../../shaders/integrate.wgsl"),
+        ),
         ("stats.wgsl", include_str!("../../shaders/stats.wgsl")),
         ("probe.wgsl", include_str!("../../shaders/probe.wgsl")),
     ]

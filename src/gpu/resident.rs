@@ -204,12 +204,7 @@ impl Sizes {
                     None
                 };
                 let hint = per_particle
-                    .map(|b| {
-                        format!(
-                            "; this adapter holds at most {} particles",
-                            max_binding / b
-                        )
-                    })
+                    .map(|b| format!("; this adapter holds at most {} particles", max_binding / b))
                     .unwrap_or_default();
                 return Err(Error::bad(format!(
                     "the scene does not fit the GPU: the {what} buffer needs {bytes} bytes, the adapter allows {max_binding} per storage buffer (max_storage_buffer_binding_size){hint}"

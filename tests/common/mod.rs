@@ -51,6 +51,9 @@ pub fn backends() -> Vec<freshet::cli::BackendChoice> {
 }
 
 /// A backend for `scene`.
-pub fn backend(scene: &Scene, choice: freshet::cli::BackendChoice) -> Box<dyn freshet::backend::Backend> {
+pub fn backend(
+    scene: &Scene,
+    choice: freshet::cli::BackendChoice,
+) -> Box<dyn freshet::backend::Backend> {
     freshet::commands::make_backend(scene, choice).unwrap_or_else(|e| panic!("{choice:?}: {e}"))
 }
