@@ -97,4 +97,9 @@ pub trait Backend: Send {
     /// backend built from the same scene continues the run exactly (bit for bit on the CPU).
     fn save_state(&self) -> Vec<u8>;
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String>;
+    /// Blocking device→host readbacks so far (a GPU backend's proof that it does not copy
+    /// particles every step); None for a backend without a device.
+    fn device_readbacks(&self) -> Option<u64> {
+        None
+    }
 }

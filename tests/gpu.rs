@@ -316,3 +316,42 @@ fn gpu_lakes_stay_at_rest() {
         assert!(o.stats.max_speed <= limit, "{file}: {}", o.stats.max_speed);
     }
 }
+
+/// The up-front limits check names the buffer that does not fit, its size, the limit, and the
+/// largest particle count that would fit (WebGPU's default limits: 128 MiB per storage buffer).
+#[test]
+fn scenes_too_large_for_the_adapter_are_refused_with_the_number() {
+    use freshet::gpu::resident::Sizes;
+    let mut limits = wgpu::Limits::default();
+    let e = Sizes {
+        capacity: 1000,
+        max_cells: 100,
+        batch: 64,
+        terrain_cells: 100,
+        boundary: 0,
+        boundary_cells: 1,
+        geo: 0,
+        emit_words: 0,
+    }
+    .check(&limits)
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("24 storage buffers") && e.contains("allows 8"), "{e}");
+    limits.max_storage_buffers_per_shader_stage = 24;
+    let sizes = |capacity| Sizes {
+        capacity,
+        max_cells: 10_000,
+        batch: 64,
+        terrain_cells: 10_000,
+        boundary: 0,
+        boundary_cells: 1,
+        geo: 0,
+        emit_words: 0,
+    };
+    assert!(sizes(1_000_000).check(&limits).is_ok());
+    let e = sizes(20_000_000).check(&limits).unwrap_err().to_string();
+    eprintln!("{e}");
+    assert!(e.contains("320000000 bytes"), "{e}");
+    assert!(e.contains("134217728"), "{e}");
+    assert!(e.contains("at most 8388608 particles"), "{e}");
+}

@@ -1205,6 +1205,10 @@ impl Backend for GpuBackend {
         bytes
     }
 
+    fn device_readbacks(&self) -> Option<u64> {
+        Some(self.readbacks())
+    }
+
     fn load_state(&mut self, bytes: &[u8]) -> std::result::Result<(), String> {
         let parts = {
             let host = self.host.get_mut().expect("host lock");

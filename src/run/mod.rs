@@ -271,14 +271,20 @@ pub fn run(
     };
     let started = chrono::Local::now();
     let backend_name = backend.name();
-    let run_json = |status: &str, wall: f64, last: Option<&FrameStats>, error: Option<&str>| {
+    let run_json = |status: &str,
+                    wall: f64,
+                    last: Option<&FrameStats>,
+                    error: Option<&str>,
+                    readbacks: Option<u64>| {
         json!({
             "freshet": env!("CARGO_PKG_VERSION"),
             "scene": scene.name,
             "scene_dir": opts.scene_dir,
             "command": opts.command,
             "backend": backend_name,
-            "adapter": null,
+            // Blocking device→host readbacks of this session (GPU backend), per step taken.
+            "device_readbacks": readbacks,
+            "device_readbacks_per_step": readbacks.zip(last).map(|(r, l)| r as f64 / l.step.max(1) as f64),
             "started": started.to_rfc3339(),
             "status": status,
             "error": error,
@@ -297,7 +303,7 @@ pub fn run(
             serde_json::to_string_pretty(&v).unwrap().as_bytes(),
         )
     };
-    write_run_json(run_json("running", wall_before, None, None))?;
+    write_run_json(run_json("running", wall_before, None, None, None))?;
     events(Event::Started(RunHeader {
         scene: scene.name.clone(),
         backend: backend_name.clone(),
@@ -476,7 +482,13 @@ pub fn run(
         )?;
     }
     let message = outcome.as_ref().err().map(|e| e.to_string());
-    write_run_json(run_json(status, wall, Some(&last), message.as_deref()))?;
+    write_run_json(run_json(
+        status,
+        wall,
+        Some(&last),
+        message.as_deref(),
+        backend.device_readbacks(),
+    ))?;
     events(Event::Done {
         status: status.into(),
         message: message.clone(),
