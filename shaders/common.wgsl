@@ -390,6 +390,36 @@ fn cell_of(p: vec2<f32>) -> vec2<i32> {
     return vec2<i32>(floor(p / ctl.cell));
 }
 
+// The neighbour search around a point visits ROWS grid rows around each of its images.
+const ROWS: u32 = 5u; // 2 REACH + 1
+
+// One row of the search: `q` is the point's image, `s` and `t` the image's reflection (±1 per
+// axis) and translation, `span` the slots of the row's cells, `image` 0 for the point itself.
+struct Row {
+    q: vec2<f32>,
+    s: vec2<f32>,
+    t: vec2<f32>,
+    span: vec2<u32>,
+    image: u32,
+}
+
+fn search_rows() -> u32 {
+    return n_images() * ROWS;
+}
+
+// Row k of the search around x (rows of an image that does not exist are empty).
+fn search_row(x: vec2<f32>, k: u32) -> Row {
+    let e = k / ROWS;
+    let im = image(e, x, radius());
+    if (im.x == 0.0) {
+        return Row(x, vec2<f32>(1.0), vec2<f32>(0.0), vec2<u32>(0u), e);
+    }
+    let q = im.xy * x + im.zw;
+    let c = cell_of(q);
+    let dy = i32(k % ROWS) - REACH;
+    return Row(q, im.xy, im.zw, row_span(c.x, c.y + dy), e);
+}
+
 // The slots of grid row `cy` between columns cx − REACH and cx + REACH, as [start, end); empty
 // outside the grid.
 fn row_span(cx: i32, cy: i32) -> vec2<u32> {

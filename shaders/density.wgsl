@@ -6,21 +6,13 @@
 // (Σ m_j W, Σ m_j ∂W/∂h, Σ V_k W, Σ V_k ∂W/∂h) at x for support h.
 fn sums(x: vec2<f32>, h: f32) -> vec4<f32> {
     var s = vec4<f32>(0.0);
-    let k = support(h);
-    for (var e = 0u; e < n_images(); e++) {
-        let im = image(e, x, radius());
-        if (im.x == 0.0) {
-            continue;
-        }
-        let q = im.xy * x + im.zw;
-        let c = cell_of(q);
-        for (var dy = -REACH; dy <= REACH; dy++) {
-            let span = row_span(c.x, c.y + dy);
-            for (var j = span.x; j < span.y; j++) {
-                let r = distance(q, pv[j].xy);
-                if (r < h) {
-                    s += vec4<f32>(mr[j].x * w_dwdh(r, k), 0.0, 0.0);
-                }
+    let sup = support(h);
+    for (var k = 0u; k < search_rows(); k++) {
+        let row = search_row(x, k);
+        for (var j = row.span.x; j < row.span.y; j++) {
+            let r = distance(row.q, pv[j].xy);
+            if (r < h) {
+                s += vec4<f32>(mr[j].x * w_dwdh(r, sup), 0.0, 0.0);
             }
         }
     }

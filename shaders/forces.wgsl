@@ -15,21 +15,13 @@ fn wave_speed(rho: f32) -> f32 {
 // Σ_j m_j W(x − x_j, h_j) / ρw: the sheet depth at x (mirror images included).
 fn sheet_depth(x: vec2<f32>) -> f32 {
     var d = 0.0;
-    for (var e = 0u; e < n_images(); e++) {
-        let im = image(e, x, radius());
-        if (im.x == 0.0) {
-            continue;
-        }
-        let q = im.xy * x + im.zw;
-        let c = cell_of(q);
-        for (var dy = -REACH; dy <= REACH; dy++) {
-            let span = row_span(c.x, c.y + dy);
-            for (var j = span.x; j < span.y; j++) {
-                let r = distance(q, pv[j].xy);
-                let hj = mr[j].z;
-                if (r < hj) {
-                    d += mr[j].x * kernel_w(r, hj);
-                }
+    for (var k = 0u; k < search_rows(); k++) {
+        let row = search_row(x, k);
+        for (var j = row.span.x; j < row.span.y; j++) {
+            let r = distance(row.q, pv[j].xy);
+            let hj = mr[j].z;
+            if (r < hj) {
+                d += mr[j].x * kernel_w(r, hj);
             }
         }
     }
@@ -60,66 +52,58 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     let bed_i = bed_sample(pi);
     let eta_i = bed_i.x + ri / rw;
     var a = vec2<f32>(0.0, 0.0);
-    for (var e = 0u; e < n_images(); e++) {
-        let im = image(e, pi, radius());
-        if (im.x == 0.0) {
-            continue;
-        }
-        let s = im.xy;
-        // Particle i reflected; the pair term is computed in the reflected frame.
-        let q = s * pi + im.zw;
-        let vq = s * vi;
+    // Across a closed edge the pair term is computed for particle i reflected (row.q, row.s vi)
+    // and reflected back (row.s ·).
+    for (var k = 0u; k < search_rows(); k++) {
+        let row = search_row(pi, k);
+        let vq = row.s * vi;
         var b = vec2<f32>(0.0, 0.0);
-        let c = cell_of(q);
-        for (var dy = -REACH; dy <= REACH; dy++) {
-            let span = row_span(c.x, c.y + dy);
-            for (var j = span.x; j < span.y; j++) {
-                if (e == 0u && j == i) {
-                    continue;
-                }
-                let pj = pv[j].xy;
-                let x = q - pj;
-                let r = length(x);
-                let mrj = mr[j];
-                let hj = mrj.z;
-                if (r >= max(hi, hj) || r <= 0.0) {
-                    continue;
-                }
-                let mj = mrj.x;
-                let rj = mrj.y;
-                let oj = mrj.w;
-                let gi = grad_factor(r, hi) * x;
-                let gj = grad_factor(r, hj) * x;
-                if (PRESSURE == 1u) {
-                    b -= mj * (gas_p(ri) + gas_p(rj)) / (2.0 * rj * ri) * gi;
-                } else if (BED == 1u) {
-                    // η at the ghost's own position (s pj + t), as the CPU's ghost particle.
-                    let eta_j = height_at(s * pj + im.zw) + rj / rw;
-                    b -= g * (mj / rj) * (eta_j - eta_i) * gi;
-                } else {
-                    b -= g / (2.0 * rw) * mj * (gi / oi + gj / oj);
-                }
-                if (VISCOSITY != 0u) {
-                    let vij = vq - pv[j].zw;
-                    let vx = dot(vij, x);
-                    if (VISCOSITY == 1u) {
-                        b -= prm.mu / ri * mj / rj * vij * visc_laplacian(r, hi);
-                    } else if (vx < 0.0) {
-                        let hb = 0.5 * (hi + hj);
-                        let cb = 0.5 * (ci + wave_speed(rj));
-                        let rb = 0.5 * (ri + rj);
-                        var pij = 0.0;
-                        if (VISCOSITY == 2u) {
-                            pij = -prm.alpha_visc * cb * (hb * vx / (r * r + 0.01 * hb * hb)) / rb;
-                        } else {
-                            pij = -prm.alpha_visc * cb * vx / r / rb;
-                        }
-                        b -= mj * pij * 0.5 * (gi + gj);
+        for (var j = row.span.x; j < row.span.y; j++) {
+            if (row.image == 0u && j == i) {
+                continue;
+            }
+            let pj = pv[j].xy;
+            let x = row.q - pj;
+            let r = length(x);
+            let mrj = mr[j];
+            let hj = mrj.z;
+            if (r >= max(hi, hj) || r <= 0.0) {
+                continue;
+            }
+            let mj = mrj.x;
+            let rj = mrj.y;
+            let oj = mrj.w;
+            let gi = grad_factor(r, hi) * x;
+            let gj = grad_factor(r, hj) * x;
+            if (PRESSURE == 1u) {
+                b -= mj * (gas_p(ri) + gas_p(rj)) / (2.0 * rj * ri) * gi;
+            } else if (BED == 1u) {
+                // η at the ghost's own position (s pj + t), as the CPU's ghost particle.
+                let eta_j = height_at(row.s * pj + row.t) + rj / rw;
+                b -= g * (mj / rj) * (eta_j - eta_i) * gi;
+            } else {
+                b -= g / (2.0 * rw) * mj * (gi / oi + gj / oj);
+            }
+            if (VISCOSITY != 0u) {
+                let vij = vq - pv[j].zw;
+                let vx = dot(vij, x);
+                if (VISCOSITY == 1u) {
+                    b -= prm.mu / ri * mj / rj * vij * visc_laplacian(r, hi);
+                } else if (vx < 0.0) {
+                    let hb = 0.5 * (hi + hj);
+                    let cb = 0.5 * (ci + wave_speed(rj));
+                    let rb = 0.5 * (ri + rj);
+                    var pij = 0.0;
+                    if (VISCOSITY == 2u) {
+                        pij = -prm.alpha_visc * cb * (hb * vx / (r * r + 0.01 * hb * hb)) / rb;
+                    } else {
+                        pij = -prm.alpha_visc * cb * vx / r / rb;
                     }
+                    b -= mj * pij * 0.5 * (gi + gj);
                 }
             }
         }
-        a += s * b;
+        a += row.s * b;
     }
     if (BOUNDARY) {
         for (var dy = -1; dy <= 1; dy++) {

@@ -11,23 +11,15 @@ fn probe_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     let x = probe[k].xy;
     var den = 0.0;
     var num = 0.0;
-    for (var e = 0u; e < n_images(); e++) {
-        let im = image(e, x, radius());
-        if (im.x == 0.0) {
-            continue;
-        }
-        let q = im.xy * x + im.zw;
-        let c = cell_of(q);
-        for (var dy = -REACH; dy <= REACH; dy++) {
-            let span = row_span(c.x, c.y + dy);
-            for (var j = span.x; j < span.y; j++) {
-                let r = distance(q, pv[j].xy);
-                let hj = mr[j].z;
-                if (r < hj) {
-                    let w = mr[j].x * kernel_w(r, hj);
-                    den += w;
-                    num += w * length(pv[j].zw);
-                }
+    for (var k = 0u; k < search_rows(); k++) {
+        let row = search_row(x, k);
+        for (var j = row.span.x; j < row.span.y; j++) {
+            let r = distance(row.q, pv[j].xy);
+            let hj = mr[j].z;
+            if (r < hj) {
+                let w = mr[j].x * kernel_w(r, hj);
+                den += w;
+                num += w * length(pv[j].zw);
             }
         }
     }

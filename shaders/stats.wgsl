@@ -41,20 +41,12 @@ fn identity(q: u32) -> f32 {
 
 fn neighbour_count(x: vec2<f32>, h: f32) -> u32 {
     var n = 0u;
-    for (var e = 0u; e < n_images(); e++) {
-        let im = image(e, x, radius());
-        if (im.x == 0.0) {
-            continue;
-        }
-        let q = im.xy * x + im.zw;
-        let c = cell_of(q);
-        for (var dy = -REACH; dy <= REACH; dy++) {
-            let span = row_span(c.x, c.y + dy);
-            for (var j = span.x; j < span.y; j++) {
-                let r = distance(q, pv[j].xy);
-                if (r < h && r > 0.0) {
-                    n += 1u;
-                }
+    for (var k = 0u; k < search_rows(); k++) {
+        let row = search_row(x, k);
+        for (var j = row.span.x; j < row.span.y; j++) {
+            let r = distance(row.q, pv[j].xy);
+            if (r < h && r > 0.0) {
+                n += 1u;
             }
         }
     }

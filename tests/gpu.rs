@@ -336,7 +336,10 @@ fn scenes_too_large_for_the_adapter_are_refused_with_the_number() {
     .check(&limits)
     .unwrap_err()
     .to_string();
-    assert!(e.contains("24 storage buffers") && e.contains("allows 8"), "{e}");
+    assert!(
+        e.contains("24 storage buffers") && e.contains("allows 8"),
+        "{e}"
+    );
     limits.max_storage_buffers_per_shader_stage = 24;
     let sizes = |capacity| Sizes {
         capacity,

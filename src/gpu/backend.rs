@@ -448,6 +448,12 @@ impl GpuBackend {
             return Ok(());
         }
         let parts = self.download()?;
+        self.reallocate(n)?;
+        self.upload(&parts)
+    }
+
+    /// New buffers with room for twice `n` particles (the state is not kept).
+    fn reallocate(&mut self, n: usize) -> Result<()> {
         let mut sizes = self.res.sizes;
         sizes.capacity = (n as u64 * 2).min(u32::MAX as u64 / 2) as u32;
         self.params.capacity = sizes.capacity;
@@ -465,10 +471,6 @@ impl GpuBackend {
             },
         )?;
         *self.probe.lock().expect("probe lock") = None;
-        let (removed, vol_out) = (self.clock.removed, self.clock.vol_out);
-        self.upload(&parts)?;
-        self.removed_base = removed;
-        self.vol_out_base = vol_out;
         Ok(())
     }
 
@@ -509,23 +511,7 @@ impl GpuBackend {
     fn upload(&mut self, parts: &Particles) -> Result<()> {
         let n = parts.len();
         if n > self.res.sizes.capacity as usize {
-            let mut sizes = self.res.sizes;
-            sizes.capacity = (n as u64 * 2).min(u32::MAX as u64 / 2) as u32;
-            self.params.capacity = sizes.capacity;
-            self.res = Resident::new(
-                &self.ctx,
-                &self.layouts,
-                sizes,
-                &self.params,
-                &StaticData {
-                    terrain: &self.terrain,
-                    boundary: &self.boundary,
-                    boundary_start: &self.boundary_start,
-                    geo: &self.geo,
-                    emit: &self.emit_table,
-                },
-            )?;
-            *self.probe.lock().expect("probe lock") = None;
+            self.reallocate(n)?;
         }
         self.write_particles(0, 0, parts);
         let prm = &self.params.sim;
@@ -537,8 +523,11 @@ impl GpuBackend {
         let nx = ((prm.width / cell).ceil() as u32).max(1);
         let ny = ((prm.height / cell).ceil() as u32).max(1);
         let ctl = Control {
-            active: 1,
-            n_alive: n as u32,
+            batch: BatchHeader {
+                active: 1,
+                n_alive: n as u32,
+                ..Default::default()
+            },
             n_prev: n as u32,
             cell,
             nx,
@@ -585,8 +574,8 @@ impl GpuBackend {
         }
         let (c, _) = self.read_control(enc, 0)?;
         self.parity = 1;
-        self.n_alive = c.n_alive;
-        self.n_sheet = c.n_sheet;
+        self.n_alive = c.batch.n_alive;
+        self.n_sheet = c.batch.n_sheet;
         self.removed_base = self.clock.removed;
         self.vol_out_base = self.clock.vol_out;
         self.emitted_base = self.clock.emitted;
@@ -752,11 +741,11 @@ impl GpuBackend {
         self.parity = parity;
         let step0 = self.clock.step;
         let t0 = self.clock.t;
-        let taken = c.taken.min(budget);
+        let taken = c.batch.taken.min(budget);
         for &dt in &dts[..taken as usize] {
             self.clock.t += dt as f64;
         }
-        if c.landed != 0 {
+        if c.batch.landed != 0 {
             self.clock.t = target;
         }
         self.clock.step += taken as u64;
@@ -764,8 +753,8 @@ impl GpuBackend {
             self.clock.dt_last = dts[taken as usize - 1] as f64;
             self.clock.cfl_last = c.cfl_last as f64;
         }
-        self.n_alive = c.n_alive;
-        self.n_sheet = c.n_sheet;
+        self.n_alive = c.batch.n_alive;
+        self.n_sheet = c.batch.n_sheet;
         self.clock.removed = self.removed_base + c.removed as u64;
         let units = ((c.removed_hi as u64) << 32) | c.removed_lo as u64;
         self.clock.vol_out = self.vol_out_base

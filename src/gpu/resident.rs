@@ -56,10 +56,10 @@ pub const N_ITEMS_OFFSET: u64 = std::mem::offset_of!(StepParams, n_items) as u64
 /// Byte offset of `t_base` in [`Control`] (followed by `elapsed`), written before each batch.
 pub const T_BASE_OFFSET: u64 = std::mem::offset_of!(Control, t_base) as u64;
 
-/// The control block (`Control` in common.wgsl).
+/// The first eight words of [`Control`], which the host writes before every batch.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable, Default)]
-pub struct Control {
+pub struct BatchHeader {
     pub remaining: f32,
     pub dt: f32,
     pub active: u32,
@@ -68,6 +68,13 @@ pub struct Control {
     pub landed: u32,
     pub n_alive: u32,
     pub n_sheet: u32,
+}
+
+/// The control block (`Control` in common.wgsl).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable, Default)]
+pub struct Control {
+    pub batch: BatchHeader,
     pub n_prev: u32,
     pub cell: f32,
     pub nx: u32,
@@ -92,20 +99,6 @@ pub struct Control {
     pub t_base: f32,
     pub elapsed: f32,
     pub next_id: u32,
-}
-
-/// The first eight words of [`Control`], which the host writes before every batch.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, Pod, Zeroable)]
-pub struct BatchHeader {
-    pub remaining: f32,
-    pub dt: f32,
-    pub active: u32,
-    pub budget: u32,
-    pub taken: u32,
-    pub landed: u32,
-    pub n_alive: u32,
-    pub n_sheet: u32,
 }
 
 /// Sizes of the resident buffers.
