@@ -4,11 +4,11 @@
 
 @compute @workgroup_size(64)
 fn probe_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let k = linear(gid, nwg);
-    if (k >= prm.n_items) {
+    let point = linear(gid, nwg);
+    if (point >= prm.n_items) {
         return;
     }
-    let x = probe[k].xy;
+    let x = probe[point].xy;
     var den = 0.0;
     var num = 0.0;
     for (var k = 0u; k < search_rows(); k++) {
@@ -27,5 +27,5 @@ fn probe_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     if (den > prm.wet_depth * prm.water_density) {
         speed = num / den;
     }
-    probe[k] = vec4<f32>(x, den / prm.water_density, speed);
+    probe[point] = vec4<f32>(x, den / prm.water_density, speed);
 }

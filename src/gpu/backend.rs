@@ -644,6 +644,23 @@ impl GpuBackend {
             .set_inflow_pending(&pending);
     }
 
+    /// Arms the control block for a batch of at most `budget` steps over `remaining` seconds.
+    fn start_batch(&self, remaining: f32, budget: u32) {
+        let header = BatchHeader {
+            remaining,
+            dt: 0.0,
+            active: 1,
+            budget,
+            taken: 0,
+            landed: 0,
+            n_alive: self.n_alive,
+            n_sheet: self.n_sheet,
+        };
+        self.ctx
+            .queue
+            .write_buffer(&self.res.ctl, 0, bytemuck::bytes_of(&header));
+    }
+
     /// Records one step; returns the parity after it.
     /// `n` bounds the live particles, `queued` the emission queues.
     fn record_step(
@@ -681,19 +698,7 @@ impl GpuBackend {
             Ok(q) => q,
             Err(e) => return Err(fail(self, e)),
         };
-        let header = BatchHeader {
-            remaining: (target - self.clock.t) as f32,
-            dt: 0.0,
-            active: 1,
-            budget,
-            taken: 0,
-            landed: 0,
-            n_alive: self.n_alive,
-            n_sheet: self.n_sheet,
-        };
-        self.ctx
-            .queue
-            .write_buffer(&self.res.ctl, 0, bytemuck::bytes_of(&header));
+        self.start_batch((target - self.clock.t) as f32, budget);
         self.ctx.queue.write_buffer(
             &self.res.ctl,
             T_BASE_OFFSET,
@@ -983,19 +988,7 @@ impl GpuBackend {
     /// (with a device sync around each group). The state is left as it was.
     pub fn profile(&mut self, reps: u32) -> Result<Vec<(&'static str, f64)>> {
         let n = self.n_alive;
-        let header = BatchHeader {
-            remaining: 0.0,
-            dt: 0.0,
-            active: 1,
-            budget: 0,
-            taken: 0,
-            landed: 0,
-            n_alive: self.n_alive,
-            n_sheet: self.n_sheet,
-        };
-        self.ctx
-            .queue
-            .write_buffer(&self.res.ctl, 0, bytemuck::bytes_of(&header));
+        self.start_batch(0.0, 0);
         let p = self.parity;
         let mut out = Vec::new();
         type Rec<'a> = Box<dyn Fn(&mut wgpu::ComputePass) + 'a>;
