@@ -403,7 +403,12 @@ struct Row {
     image: u32,
 }
 
-fn search_rows() -> u32 {
+// Rows to search around x: a point away from every closed edge has no mirror images.
+fn search_rows(x: vec2<f32>) -> u32 {
+    let r = radius();
+    if (!EDGES || (x.x >= r && x.x <= prm.width - r && x.y >= r && x.y <= prm.height - r)) {
+        return ROWS;
+    }
     return n_images() * ROWS;
 }
 

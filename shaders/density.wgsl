@@ -7,7 +7,7 @@
 fn sums(x: vec2<f32>, h: f32) -> vec4<f32> {
     var s = vec4<f32>(0.0);
     let sup = support(h);
-    for (var k = 0u; k < search_rows(); k++) {
+    for (var k = 0u; k < search_rows(x); k++) {
         let row = search_row(x, k);
         for (var j = row.span.x; j < row.span.y; j++) {
             let r = distance(row.q, pv[j].xy);

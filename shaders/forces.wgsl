@@ -15,7 +15,7 @@ fn wave_speed(rho: f32) -> f32 {
 // Σ_j m_j W(x − x_j, h_j) / ρw: the sheet depth at x (mirror images included).
 fn sheet_depth(x: vec2<f32>) -> f32 {
     var d = 0.0;
-    for (var k = 0u; k < search_rows(); k++) {
+    for (var k = 0u; k < search_rows(x); k++) {
         let row = search_row(x, k);
         for (var j = row.span.x; j < row.span.y; j++) {
             let r = distance(row.q, pv[j].xy);
@@ -54,7 +54,7 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     var a = vec2<f32>(0.0, 0.0);
     // Across a closed edge the pair term is computed for particle i reflected (row.q, row.s vi)
     // and reflected back (row.s ·).
-    for (var k = 0u; k < search_rows(); k++) {
+    for (var k = 0u; k < search_rows(pi); k++) {
         let row = search_row(pi, k);
         let vq = row.s * vi;
         var b = vec2<f32>(0.0, 0.0);

@@ -11,7 +11,7 @@ fn probe_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     let x = probe[point].xy;
     var den = 0.0;
     var num = 0.0;
-    for (var k = 0u; k < search_rows(); k++) {
+    for (var k = 0u; k < search_rows(x); k++) {
         let row = search_row(x, k);
         for (var j = row.span.x; j < row.span.y; j++) {
             let r = distance(row.q, pv[j].xy);

@@ -1072,18 +1072,25 @@ impl Backend for GpuBackend {
     }
 
     fn advance(&mut self, target: f64, max_steps: u64) -> std::result::Result<bool, Instability> {
-        if let Some(msg) = self.fault.lock().expect("fault lock").take() {
-            return Err(Instability {
-                step: self.clock.step,
-                t: self.clock.t,
-                particle: 0,
-                quantity: "GPU device".into(),
-                value: msg,
-            });
-        }
         let eps = 1e-12 * target.max(1.0);
         let mut taken = 0u64;
         while self.clock.t < target - eps {
+            // A device error outside the batch's scope, or a lost device, stops the run here.
+            let fault = self
+                .fault
+                .lock()
+                .expect("fault lock")
+                .take()
+                .or_else(|| self.ctx.take_fault());
+            if let Some(msg) = fault {
+                return Err(Instability {
+                    step: self.clock.step,
+                    t: self.clock.t,
+                    particle: 0,
+                    quantity: "GPU device".into(),
+                    value: msg,
+                });
+            }
             if taken >= max_steps {
                 return Ok(false);
             }

@@ -4,6 +4,7 @@
 //! devices. Device errors become `Result`s.
 
 use crate::error::{Error, Result};
+use std::sync::{Arc, Mutex};
 
 /// What `freshet adapters` lists.
 #[derive(Debug, Clone)]
@@ -21,6 +22,9 @@ pub struct GpuContext {
     pub queue: wgpu::Queue,
     pub info: wgpu::AdapterInfo,
     pub limits: wgpu::Limits,
+    /// Errors outside any error scope (wgpu's default handler would panic), and a lost device,
+    /// kept for the backend to report as a failed step.
+    faults: Arc<Mutex<Vec<String>>>,
 }
 
 fn instance() -> wgpu::Instance {
@@ -110,12 +114,34 @@ impl GpuContext {
                 infos[k].name
             ))
         })?;
+        let faults = Arc::new(Mutex::new(Vec::new()));
+        let sink = faults.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut f) = sink.lock() {
+                f.push(format!("GPU error: {e}"));
+            }
+        }));
+        let sink = faults.clone();
+        device.set_device_lost_callback(move |reason, msg| {
+            if let Ok(mut f) = sink.lock() {
+                f.push(format!("GPU device lost ({reason:?}): {msg}"));
+            }
+        });
         Ok(Some(GpuContext {
             device,
             queue,
             info: infos[k].clone(),
             limits,
+            faults,
         }))
+    }
+
+    /// The first error met outside an error scope, or a lost device, since the last call.
+    pub fn take_fault(&self) -> Option<String> {
+        let mut f = self.faults.lock().ok()?;
+        let first = f.first().cloned();
+        f.clear();
+        first
     }
 
     /// "name (Vulkan, Cpu)".
