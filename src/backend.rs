@@ -46,6 +46,15 @@ pub struct FrameStats {
     pub cfl: f64,
 }
 
+/// Device→host readbacks of a GPU backend.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
+pub struct Readbacks {
+    /// One per batch of steps.
+    pub stepping: u64,
+    /// Statistics, probes (fields, gauges, the dashboard map) and downloads.
+    pub outputs: u64,
+}
+
 /// A run that went unstable: which step, which particle, which quantity.
 #[derive(Debug, Clone, thiserror::Error)]
 #[error("unstable at step {step} (t = {t:.6} s): particle #{particle} has {quantity} = {value}")]
@@ -97,9 +106,10 @@ pub trait Backend: Send {
     /// backend built from the same scene continues the run exactly (bit for bit on the CPU).
     fn save_state(&self) -> Vec<u8>;
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String>;
-    /// Blocking device→host readbacks so far (a GPU backend's proof that it does not copy
-    /// particles every step); None for a backend without a device.
-    fn device_readbacks(&self) -> Option<u64> {
+    /// Blocking device→host readbacks so far: while stepping (a GPU backend's proof that it does
+    /// not copy particles every step) and for outputs (statistics, fields, gauges,
+    /// checkpoints). None for a backend without a device.
+    fn device_readbacks(&self) -> Option<Readbacks> {
         None
     }
 }

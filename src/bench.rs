@@ -108,7 +108,7 @@ pub fn run_one(choice: BackendChoice, n: u64, steps: u64) -> Result<BenchRow> {
     let particles = b.stats().active;
     b.advance(end, 2).map_err(fail)?;
     let reads0 = match &subject {
-        Subject::Gpu(g) => g.readbacks(),
+        Subject::Gpu(g) => g.device_readbacks().map_or(0, |r| r.stepping),
         Subject::Other(_) => 0,
     };
     let b = subject.backend();
@@ -132,7 +132,8 @@ pub fn run_one(choice: BackendChoice, n: u64, steps: u64) -> Result<BenchRow> {
         build_s,
     };
     if let Subject::Gpu(g) = &mut subject {
-        row.readbacks_per_step = (g.readbacks() - reads0) as f64 / taken.max(1) as f64;
+        let stepping = g.device_readbacks().map_or(0, |r| r.stepping);
+        row.readbacks_per_step = (stepping - reads0) as f64 / taken.max(1) as f64;
         let (bytes, per) = g.memory();
         row.gpu_bytes = bytes;
         row.gpu_bytes_per_particle = per;

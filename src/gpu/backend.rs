@@ -1,15 +1,16 @@
 //! The GPU backend: the whole model resident on the device (DESIGN §5).
 //!
-//! The host records batches of steps into one command buffer; each step is
-//! `step_begin → kick_drift → sort (count, scan, scatter, reorder) → density → forces → kick`,
-//! with dt, the grid size, removal and the finiteness checks decided on the device. After a
-//! batch the host reads back one control block and the batch's dt record (a few hundred bytes):
-//! that is the only per-batch traffic, counted by [`GpuBackend::readbacks`]. Statistics, probes
-//! and downloads happen per output frame.
+//! The host records batches of steps into one command buffer (at most 64 steps and about half a
+//! second of device time, so stops and pauses are answered promptly); each step is
+//! `step_begin → kick_drift → emit → sort (count, scan, scatter, reorder) → density → forces →
+//! kick`, with dt, the grid size, emission, removal and the finiteness checks decided on the
+//! device. After a batch the host reads back the control block, the batch's dt record and the
+//! emission records (a few hundred bytes): that is the only traffic while stepping, counted by
+//! [`Backend::device_readbacks`]. Statistics, probes and downloads happen per output frame.
 //!
-//! The initial state, the emission sampler (inflows: new particles are sampled on the host with
-//! the CPU backend's random stream and uploaded at batch boundaries) and the checkpoint format
-//! are the CPU backend's own, so a checkpoint of one backend resumes on the other.
+//! The initial state, the emission sampler (points drawn ahead on the host with the CPU
+//! backend's random stream, queued on the device) and the checkpoint format are the CPU
+//! backend's own, so a checkpoint of one backend resumes on the other.
 
 use super::context::GpuContext;
 use super::density::DensityPass;
@@ -24,7 +25,7 @@ use super::resident::{
 };
 use super::sort::SortPass;
 use super::stats::StatsPass;
-use crate::backend::{Backend, FrameStats, Instability, Snapshot};
+use crate::backend::{Backend, FrameStats, Instability, Readbacks, Snapshot};
 use crate::cpu::grid::NeighbourGrid;
 use crate::cpu::{Clock, CpuBackend, Particles};
 use crate::error::{Error, Result};
@@ -36,6 +37,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
 const SHEET: f32 = -3.0e38;
+/// Longest batch of steps, in device wall time.
+const BATCH_WALL_S: f64 = 0.5;
 /// Grid cells per search radius (`REACH` in common.wgsl).
 const GRID_REACH: u32 = 2;
 
@@ -78,6 +81,8 @@ pub struct GpuBackend {
     inflow_vp: Vec<f64>,
     /// Most particles one step can emit.
     emission_per_step: u32,
+    /// Wall time per step of the last batch.
+    step_wall_s: f64,
     /// Emission counters restart at every upload; these are the totals before it.
     emitted_base: u64,
     vol_in_base: f64,
@@ -92,6 +97,8 @@ pub struct GpuBackend {
     vol_out_base: f64,
     batch_max: u32,
     readbacks: AtomicU64,
+    /// Of those, the ones that ended a batch of steps.
+    batch_readbacks: AtomicU64,
     probe: Mutex<Option<ProbeBuffer>>,
     /// A device error met outside `advance`, reported by the next `advance`.
     fault: Mutex<Option<String>>,
@@ -326,6 +333,7 @@ impl GpuBackend {
             emit_layout,
             inflow_vp,
             emission_per_step,
+            step_wall_s: 0.0,
             emitted_base: 0,
             vol_in_base: 0.0,
             parity: 0,
@@ -336,6 +344,7 @@ impl GpuBackend {
             vol_out_base: 0.0,
             batch_max,
             readbacks: AtomicU64::new(0),
+            batch_readbacks: AtomicU64::new(0),
             probe: Mutex::new(None),
             fault: Mutex::new(None),
         };
@@ -733,6 +742,7 @@ impl GpuBackend {
             Ok(x) => x,
             Err(e) => return Err(fail(self, e)),
         };
+        self.batch_readbacks.fetch_add(1, Ordering::Relaxed);
         let c: Control = bytemuck::pod_read_unaligned(&out[0]);
         let dts: Vec<f32> = bytemuck::pod_collect_to_vec(&out[1]);
         if records > 0 {
@@ -1099,11 +1109,19 @@ impl Backend for GpuBackend {
             } else {
                 self.batch_max as f64
             };
+            // Batches of about half a second of device time at most, so that a stop or a pause
+            // is answered promptly however slow the device (lavapipe at 1M particles).
+            let by_wall = (BATCH_WALL_S / self.step_wall_s.max(1e-9)).floor().max(1.0);
             let budget = (self.batch_max as f64)
                 .min(est)
+                .min(by_wall)
                 .min((max_steps - taken) as f64)
                 .max(1.0) as u32;
+            let started = std::time::Instant::now();
             let k = self.batch(target, budget)?;
+            if k > 0 {
+                self.step_wall_s = started.elapsed().as_secs_f64() / k as f64;
+            }
             taken += k as u64;
             if k == 0 && self.clock.t < target - eps {
                 return Err(Instability {
@@ -1194,8 +1212,12 @@ impl Backend for GpuBackend {
         bytes
     }
 
-    fn device_readbacks(&self) -> Option<u64> {
-        Some(self.readbacks())
+    fn device_readbacks(&self) -> Option<Readbacks> {
+        let stepping = self.batch_readbacks.load(Ordering::Relaxed);
+        Some(Readbacks {
+            stepping,
+            outputs: self.readbacks() - stepping,
+        })
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> std::result::Result<(), String> {

@@ -275,16 +275,17 @@ pub fn run(
                     wall: f64,
                     last: Option<&FrameStats>,
                     error: Option<&str>,
-                    readbacks: Option<u64>| {
+                    readbacks: Option<crate::backend::Readbacks>| {
         json!({
             "freshet": env!("CARGO_PKG_VERSION"),
             "scene": scene.name,
             "scene_dir": opts.scene_dir,
             "command": opts.command,
             "backend": backend_name,
-            // Blocking device→host readbacks of this session (GPU backend), per step taken.
+            // Blocking device→host readbacks of this session (GPU backend): while stepping (one
+            // per batch) and for outputs; and the stepping ones per step of the run.
             "device_readbacks": readbacks,
-            "device_readbacks_per_step": readbacks.zip(last).map(|(r, l)| r as f64 / l.step.max(1) as f64),
+            "stepping_readbacks_per_step": readbacks.zip(last).map(|(r, l)| r.stepping as f64 / l.step.max(1) as f64),
             "started": started.to_rfc3339(),
             "status": status,
             "error": error,
