@@ -130,6 +130,10 @@ struct Control {
     t_base: f32,
     elapsed: f32,
     next_id: u32,
+    pad3: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> prm: Params;

@@ -37,7 +37,8 @@ fn discharge(first: u32, rows: u32, t: f32) -> f32 {
 fn volume(base: u32, t0: f32, t1: f32) -> f32 {
     let rows = emit[base + 7u];
     if (rows == 0u) {
-        return ef(base + 5u) * (t1 - t0);
+        // Constant Q: Q dt, independent of the absolute time's rounding.
+        return ef(base + 5u) * ctl.dt;
     }
     let first = emit[base + 6u];
     var a = t0;

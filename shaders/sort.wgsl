@@ -2,10 +2,11 @@
 // reorder of every particle attribute into cell order:
 //   clear (per cell) → count (per particle, atomics) → scan_blocks (per 256 cells) →
 //   scan_totals (one workgroup over the block totals) → add_offsets (per cell) →
-//   scatter (per particle, atomics) → reorder (per slot, gathers into the other buffer set).
+//   scatter (per particle, atomics) → order_cells (per cell, by particle id) → reorder (per
+//   slot, gathers into the other buffer set).
 // Two extra bins follow the grid cells: falling water (ncells) and removed particles
 // (ncells + 1), so the sort also compacts. Afterwards cell c holds slots
-// [cell_start[c], cell_start[c + 1]). The order inside a cell depends on the atomics.
+// [cell_start[c], cell_start[c + 1]), in particle-id order.
 
 const BLOCK: u32 = 256u;
 var<workgroup> scratch: array<u32, 256>;
@@ -123,6 +124,30 @@ fn scatter(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
         let k = key_of(i);
         let slot = atomicAdd(&cells[prm.max_cells + 2u + k], 1u);
         order[cell_start[k] + slot] = i;
+    }
+}
+
+// Orders every grid cell's slots by particle id (insertion sort; a cell holds a few particles),
+// so that the order of the neighbour sums, and with it the whole run, does not depend on the
+// atomics: GPU runs are reproducible. The two extra bins are left as they are (nothing sums
+// over them in an order-dependent way that feeds back into the state).
+@compute @workgroup_size(64)
+fn order_cells(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let c = linear(gid, nwg);
+    if (ctl.running == 0u || c >= ctl.ncells) {
+        return;
+    }
+    let s = cell_start[c];
+    let e = cell_start[c + 1u];
+    for (var a = s + 1u; a < e; a++) {
+        let v = order[a];
+        let key = ids[v];
+        var b = a;
+        while (b > s && ids[order[b - 1u]] > key) {
+            order[b] = order[b - 1u];
+            b -= 1u;
+        }
+        order[b] = v;
     }
 }
 

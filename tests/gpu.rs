@@ -358,3 +358,58 @@ fn scenes_too_large_for_the_adapter_are_refused_with_the_number() {
     assert!(e.contains("134217728"), "{e}");
     assert!(e.contains("at most 8388608 particles"), "{e}");
 }
+
+fn assert_same_particles(
+    what: &str,
+    a: &freshet::backend::Snapshot,
+    b: &freshet::backend::Snapshot,
+) {
+    assert_eq!(a.id, b.id, "{what}: ids");
+    for i in 0..a.id.len() {
+        assert!(
+            a.pos[i] == b.pos[i]
+                && a.vel[i] == b.vel[i]
+                && a.rho[i] == b.rho[i]
+                && a.h[i] == b.h[i],
+            "{what}: particle {} differs: {:?} {:?} vs {:?} {:?}",
+            a.id[i],
+            a.pos[i],
+            a.vel[i],
+            b.pos[i],
+            b.vel[i]
+        );
+    }
+}
+
+/// GPU runs are reproducible bit for bit: cells are ordered by particle id, so the order of
+/// the neighbour sums does not depend on the atomics. The same calls give the same particles,
+/// and a checkpointed run resumed on a new backend continues exactly. (Batches must begin at the
+/// same steps: the device's time left is an f32 chain, restarted from the host's f64 clock at
+/// each batch.) Obstacles: boundary particles, push-out and an open edge that removes water.
+#[test]
+fn gpu_runs_are_reproducible_and_resume_bit_for_bit() {
+    let s = common::scene("obstacles.toml", &[]);
+    let run = |b: &mut GpuBackend, until: &[f64]| {
+        for &t in until {
+            while !b.advance(t, 5).unwrap() {}
+        }
+    };
+    let Some(mut a) = gpu(&s) else {
+        return;
+    };
+    run(&mut a, &[5.0, 10.0]);
+    let mut a2 = gpu(&s).unwrap();
+    run(&mut a2, &[5.0, 10.0]);
+    assert_same_particles("the same run twice", &a.snapshot(), &a2.snapshot());
+    let mut c = gpu(&s).unwrap();
+    run(&mut c, &[5.0]);
+    let state = c.save_state();
+    let mut d = gpu(&s).unwrap();
+    d.load_state(&state).unwrap();
+    run(&mut d, &[10.0]);
+    assert_eq!(d.steps(), a.steps());
+    assert_same_particles("resumed at 5 s", &a.snapshot(), &d.snapshot());
+    let st = a.stats();
+    assert!(st.removed > 0, "water left through the open edge");
+    assert_eq!(d.stats().removed, st.removed);
+}

@@ -41,11 +41,15 @@ const LONG: [&str; 6] = [
 ];
 
 fn headless(out: &Path, extra: &[&str]) -> Child {
+    headless_on("cpu", out, extra)
+}
+
+fn headless_on(backend: &str, out: &Path, extra: &[&str]) -> Child {
     let mut args = vec![
         "run",
         "--headless",
         "--backend",
-        "cpu",
+        backend,
         "--out",
         out.to_str().unwrap(),
     ];
@@ -109,6 +113,22 @@ fn stats_without_wall(run: &Path) -> Vec<serde_json::Value> {
 
 #[test]
 fn sigkill_then_resume_is_bit_identical() {
+    sigkill_then_resume_on("cpu");
+}
+
+/// The same on the GPU backend: cells ordered by particle id make its runs reproducible.
+#[test]
+fn sigkill_then_resume_is_bit_identical_on_the_gpu() {
+    if freshet::gpu::GpuContext::new().unwrap().is_none() {
+        assert!(std::env::var_os("CI").is_none(), "CI needs a GPU adapter");
+        eprintln!("skipping: no GPU adapter");
+        return;
+    }
+    sigkill_then_resume_on("gpu");
+}
+
+fn sigkill_then_resume_on(backend: &str) {
+    let headless = |out: &Path, extra: &[&str]| headless_on(backend, out, extra);
     let dir = tempfile::tempdir().unwrap();
     // The uninterrupted run.
     let a = dir.path().join("a");

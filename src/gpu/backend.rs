@@ -1,7 +1,7 @@
 //! The GPU backend: the whole model resident on the device (DESIGN §5).
 //!
-//! The host records batches of steps into one command buffer (at most 64 steps and about half a
-//! second of device time, so stops and pauses are answered promptly); each step is
+//! The host records batches of steps into one command buffer (at most 64 steps and 8 Mi
+//! particle-steps, so stops and pauses are answered within bounded work); each step is
 //! `step_begin → kick_drift → emit → sort (count, scan, scatter, reorder) → density → forces →
 //! kick`, with dt, the grid size, emission, removal and the finiteness checks decided on the
 //! device. After a batch the host reads back the control block, the batch's dt record and the
@@ -37,8 +37,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
 const SHEET: f32 = -3.0e38;
-/// Longest batch of steps, in device wall time.
-const BATCH_WALL_S: f64 = 0.5;
+/// Most particle-steps in one batch (1M particles: 8 steps per batch).
+const BATCH_WORK: f64 = 8.0 * 1024.0 * 1024.0;
 /// Grid cells per search radius (`REACH` in common.wgsl).
 const GRID_REACH: u32 = 2;
 
@@ -81,8 +81,6 @@ pub struct GpuBackend {
     inflow_vp: Vec<f64>,
     /// Most particles one step can emit.
     emission_per_step: u32,
-    /// Wall time per step of the last batch.
-    step_wall_s: f64,
     /// Emission counters restart at every upload; these are the totals before it.
     emitted_base: u64,
     vol_in_base: f64,
@@ -333,7 +331,6 @@ impl GpuBackend {
             emit_layout,
             inflow_vp,
             emission_per_step,
-            step_wall_s: 0.0,
             emitted_base: 0,
             vol_in_base: 0.0,
             parity: 0,
@@ -654,9 +651,9 @@ impl GpuBackend {
     }
 
     /// Arms the control block for a batch of at most `budget` steps over `remaining` seconds.
-    fn start_batch(&self, remaining: f32, budget: u32) {
+    fn start_batch(&self, remaining: f64, budget: u32) {
         let header = BatchHeader {
-            remaining,
+            remaining: remaining as f32,
             dt: 0.0,
             active: 1,
             budget,
@@ -707,7 +704,7 @@ impl GpuBackend {
             Ok(q) => q,
             Err(e) => return Err(fail(self, e)),
         };
-        self.start_batch((target - self.clock.t) as f32, budget);
+        self.start_batch(target - self.clock.t, budget);
         self.ctx.queue.write_buffer(
             &self.res.ctl,
             T_BASE_OFFSET,
@@ -1109,19 +1106,16 @@ impl Backend for GpuBackend {
             } else {
                 self.batch_max as f64
             };
-            // Batches of about half a second of device time at most, so that a stop or a pause
-            // is answered promptly however slow the device (lavapipe at 1M particles).
-            let by_wall = (BATCH_WALL_S / self.step_wall_s.max(1e-9)).floor().max(1.0);
+            // Batches of at most BATCH_WORK particle-steps, so that a stop or a pause is answered
+            // within a bounded amount of work. (A bound by wall time would make batch
+            // boundaries, and with them the rounding of the landing step, depend on timing.)
+            let by_work = (BATCH_WORK / self.n_alive.max(1) as f64).floor().max(1.0);
             let budget = (self.batch_max as f64)
                 .min(est)
-                .min(by_wall)
+                .min(by_work)
                 .min((max_steps - taken) as f64)
                 .max(1.0) as u32;
-            let started = std::time::Instant::now();
             let k = self.batch(target, budget)?;
-            if k > 0 {
-                self.step_wall_s = started.elapsed().as_secs_f64() / k as f64;
-            }
             taken += k as u64;
             if k == 0 && self.clock.t < target - eps {
                 return Err(Instability {

@@ -99,6 +99,7 @@ pub struct Control {
     pub t_base: f32,
     pub elapsed: f32,
     pub next_id: u32,
+    pub pad: [u32; 4],
 }
 
 /// Sizes of the resident buffers.

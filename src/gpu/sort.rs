@@ -1,6 +1,7 @@
 //! The neighbour-grid pass (`shaders/sort.wgsl`): counting sort of the particles into cells
 //! with bins for falling and removed water, then the reorder of every attribute into cell
-//! order. The twin of `cpu::grid::NeighbourGrid::build` (and of the CPU's in-order removal).
+//! order (cells in particle-id order, so runs are reproducible). The twin of
+//! `cpu::grid::NeighbourGrid::build` (and of the CPU's in-order removal).
 
 use super::resident::{kernels, Kernel, Layouts, Resident};
 use super::GpuContext;
@@ -13,6 +14,7 @@ pub struct SortPass {
     scan_totals: Kernel,
     add_offsets: Kernel,
     scatter: Kernel,
+    order_cells: Kernel,
     reorder: Kernel,
     counts: Kernel,
 }
@@ -30,6 +32,7 @@ impl SortPass {
                 ("scan_totals", 256),
                 ("add_offsets", 64),
                 ("scatter", 64),
+                ("order_cells", 64),
                 ("reorder", 64),
                 ("counts", 1),
             ],
@@ -37,7 +40,7 @@ impl SortPass {
             constants,
         )?
         .into_iter();
-        let mut next = || k.next().expect("eight sort kernels");
+        let mut next = || k.next().expect("nine sort kernels");
         Ok(SortPass {
             clear: next(),
             count: next(),
@@ -45,6 +48,7 @@ impl SortPass {
             scan_totals: next(),
             add_offsets: next(),
             scatter: next(),
+            order_cells: next(),
             reorder: next(),
             counts: next(),
         })
@@ -59,6 +63,7 @@ impl SortPass {
         self.scan_totals.dispatch_groups(pass, 1);
         self.add_offsets.dispatch(pass, bins, max_dim);
         self.scatter.dispatch(pass, n, max_dim);
+        self.order_cells.dispatch(pass, bins, max_dim);
         self.reorder.dispatch(pass, n, max_dim);
         self.counts.dispatch_groups(pass, 1);
     }
