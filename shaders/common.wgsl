@@ -429,6 +429,24 @@ fn search_row(x: vec2<f32>, k: u32) -> Row {
     return Row(q, im.xy, im.zw, row_span(c.x, c.y + dy), e);
 }
 
+// (Σ_j m_j W(x − x_j, h_j), Σ_j m_j W |v_j|) over the sheet and its mirror images: depth × ρw
+// and its speed-weighted twin at any point (probes, the surface under falling water).
+fn gather_mass(x: vec2<f32>) -> vec2<f32> {
+    var s = vec2<f32>(0.0);
+    for (var k = 0u; k < search_rows(x); k++) {
+        let row = search_row(x, k);
+        for (var j = row.span.x; j < row.span.y; j++) {
+            let r = distance(row.q, pv[j].xy);
+            let hj = mr[j].z;
+            if (r < hj) {
+                let w = mr[j].x * kernel_w(r, hj);
+                s += vec2<f32>(w, w * length(pv[j].zw));
+            }
+        }
+    }
+    return s;
+}
+
 // The slots of grid row `cy` between columns cx − REACH and cx + REACH, as [start, end); empty
 // outside the grid.
 fn row_span(cx: i32, cy: i32) -> vec2<u32> {

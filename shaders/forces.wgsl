@@ -12,22 +12,6 @@ fn wave_speed(rho: f32) -> f32 {
     return sqrt(prm.gravity * max(rho / prm.water_density, 0.0));
 }
 
-// Σ_j m_j W(x − x_j, h_j) / ρw: the sheet depth at x (mirror images included).
-fn sheet_depth(x: vec2<f32>) -> f32 {
-    var d = 0.0;
-    for (var k = 0u; k < search_rows(x); k++) {
-        let row = search_row(x, k);
-        for (var j = row.span.x; j < row.span.y; j++) {
-            let r = distance(row.q, pv[j].xy);
-            let hj = mr[j].z;
-            if (r < hj) {
-                d += mr[j].x * kernel_w(r, hj);
-            }
-        }
-    }
-    return d / prm.water_density;
-}
-
 @compute @workgroup_size(64)
 fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = linear(gid, nwg);
@@ -37,7 +21,7 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     if (i >= ctl.n_sheet) {
         // Falling water: nothing acts on it but gravity (integrate.wgsl); record the depth of
         // the sheet below it in its density slot (no other thread reads these slots).
-        mr[i].y = sheet_depth(pv[i].xy) * prm.water_density;
+        mr[i].y = gather_mass(pv[i].xy).x;
         ax[i] = vec4<f32>(0.0, 0.0, ax[i].z, 0.0);
         return;
     }

@@ -9,20 +9,9 @@ fn probe_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
         return;
     }
     let x = probe[point].xy;
-    var den = 0.0;
-    var num = 0.0;
-    for (var k = 0u; k < search_rows(x); k++) {
-        let row = search_row(x, k);
-        for (var j = row.span.x; j < row.span.y; j++) {
-            let r = distance(row.q, pv[j].xy);
-            let hj = mr[j].z;
-            if (r < hj) {
-                let w = mr[j].x * kernel_w(r, hj);
-                den += w;
-                num += w * length(pv[j].zw);
-            }
-        }
-    }
+    let g = gather_mass(x);
+    let den = g.x;
+    let num = g.y;
     var speed = 0.0;
     if (den > prm.wet_depth * prm.water_density) {
         speed = num / den;
