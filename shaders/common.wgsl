@@ -210,23 +210,6 @@ fn kernel_w(r: f32, h: f32) -> f32 {
     return 7.0 / (PI * h * h) * a * a * a * a * (1.0 + 4.0 * q);
 }
 
-fn kernel_dw_dh(r: f32, h: f32) -> f32 {
-    if (r >= h) {
-        return 0.0;
-    }
-    if (KERNEL == 0u) {
-        let d = h * h - r * r;
-        let h2 = h * h;
-        let h8 = h2 * h2 * h2 * h2;
-        return 4.0 / PI * (6.0 * h * d * d / h8 - 8.0 * d * d * d / (h8 * h));
-    }
-    let q = r / h;
-    let a = 1.0 - q;
-    let f = a * a * a * a * (1.0 + 4.0 * q);
-    let fq = -20.0 * q * a * a * a;
-    return -7.0 / (PI * h * h * h) * (2.0 * f + q * fq);
-}
-
 // Per-support constants of W and ∂W/∂h, so that neighbour loops multiply instead of divide.
 struct Support {
     h: f32,
@@ -246,7 +229,7 @@ fn support(h: f32) -> Support {
     return Support(h, 1.0 / h, 7.0 / (PI * h * h), -7.0 / (PI * h * h * h), 0.0);
 }
 
-// (W(r, h), ∂W/∂h) for the support `s` (kernel_w and kernel_dw_dh in one).
+// (W(r, h), ∂W/∂h) for the support `s`.
 fn w_dwdh(r: f32, s: Support) -> vec2<f32> {
     if (r >= s.h) {
         return vec2<f32>(0.0);

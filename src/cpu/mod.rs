@@ -1082,11 +1082,6 @@ impl CpuBackend {
         self.next_id = id;
     }
 
-    /// Whether the scene has inflows (whose emission the GPU backend leaves to the host).
-    pub fn has_inflows(&self) -> bool {
-        !self.inflows.is_empty()
-    }
-
     /// The fastest rate (c + |v|)/h0 of freshly emitted water, which bounds dt from the start.
     pub fn emission_rate(&self) -> f64 {
         let g = self.prm.gravity as f64;
@@ -1120,25 +1115,10 @@ impl CpuBackend {
         (self.fixed_dt, self.allow_substep)
     }
 
-    /// Grid cell size of the last step.
-    pub fn cell(&self) -> f64 {
-        self.cell
-    }
-
     fn fastest(&self) -> u32 {
         (0..self.pos.len())
             .max_by(|&a, &b| self.vel[a].length().total_cmp(&self.vel[b].length()))
             .map_or(0, |i| self.id[i])
-    }
-
-    /// The neighbour set of the last step (for GPU parity tests).
-    pub fn sheet(&self) -> &Sheet {
-        &self.sheet
-    }
-
-    /// Smoothing lengths and densities per particle.
-    pub fn h_rho(&self) -> (&[f64], &[f64]) {
-        (&self.h, &self.rho)
     }
 
     pub fn params(&self) -> &SimParams {

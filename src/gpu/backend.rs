@@ -66,7 +66,6 @@ pub struct GpuBackend {
     /// Initial state, emission and the checkpoint codec (holds no particles between calls).
     host: Mutex<CpuBackend>,
     params: StepParams,
-    features: Features,
     terrain: Vec<[f32; 2]>,
     boundary: Vec<[f32; 4]>,
     boundary_start: Vec<u32>,
@@ -100,6 +99,13 @@ pub struct GpuBackend {
     probe: Mutex<Option<ProbeBuffer>>,
     /// A device error met outside `advance`, reported by the next `advance`.
     fault: Mutex<Option<String>>,
+}
+
+/// The centres of a grid's cells, row 0 south.
+fn cell_centres(grid: &GridSpec) -> Vec<DVec2> {
+    (0..grid.ny)
+        .flat_map(|j| (0..grid.nx).map(move |i| grid.center(i, j)))
+        .collect()
 }
 
 fn f32x4(a: f64, b: f64, c: f64, d: f64) -> [f32; 4] {
@@ -320,7 +326,6 @@ impl GpuBackend {
             passes,
             host: Mutex::new(host),
             params,
-            features,
             terrain,
             boundary,
             boundary_start,
@@ -363,14 +368,6 @@ impl GpuBackend {
     pub fn memory(&self) -> (u64, f64) {
         let total = self.res.sizes.total_bytes();
         (total, total as f64 / self.res.sizes.capacity.max(1) as f64)
-    }
-
-    pub fn capacity(&self) -> u32 {
-        self.res.sizes.capacity
-    }
-
-    pub fn features(&self) -> Features {
-        self.features
     }
 
     /// Submits `enc` with copies of `(buffer, offset, bytes)` appended and returns their bytes.
@@ -1146,20 +1143,14 @@ impl Backend for GpuBackend {
     }
 
     fn depth_field(&self, grid: &GridSpec) -> Vec<f64> {
-        let pts: Vec<DVec2> = (0..grid.ny)
-            .flat_map(|j| (0..grid.nx).map(move |i| grid.center(i, j)))
-            .collect();
-        self.probe_or_fault(&pts)
+        self.probe_or_fault(&cell_centres(grid))
             .iter()
             .map(|r| r[0] as f64)
             .collect()
     }
 
     fn speed_field(&self, grid: &GridSpec) -> Vec<f64> {
-        let pts: Vec<DVec2> = (0..grid.ny)
-            .flat_map(|j| (0..grid.nx).map(move |i| grid.center(i, j)))
-            .collect();
-        self.probe_or_fault(&pts)
+        self.probe_or_fault(&cell_centres(grid))
             .iter()
             .map(|r| r[1] as f64)
             .collect()

@@ -162,32 +162,3 @@ impl GpuContext {
         }
     }
 }
-
-impl GpuContext {
-    /// A compute pipeline from WGSL, with its bind-group layout derived from the shader.
-    pub fn pipeline(
-        &self,
-        label: &str,
-        wgsl: &str,
-        entry: &str,
-        layout: Option<&wgpu::PipelineLayout>,
-    ) -> Result<wgpu::ComputePipeline> {
-        self.checked(label, || {
-            let module = self
-                .device
-                .create_shader_module(wgpu::ShaderModuleDescriptor {
-                    label: Some(label),
-                    source: wgpu::ShaderSource::Wgsl(wgsl.into()),
-                });
-            self.device
-                .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                    label: Some(label),
-                    layout,
-                    module: &module,
-                    entry_point: Some(entry),
-                    compilation_options: Default::default(),
-                    cache: None,
-                })
-        })
-    }
-}

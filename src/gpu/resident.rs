@@ -102,6 +102,14 @@ pub struct Control {
     pub pad: [u32; 4],
 }
 
+/// One resident buffer: its size, and its bytes per particle slot (0 if it does not grow with
+/// the particles).
+pub struct BufferSize {
+    pub name: &'static str,
+    pub bytes: u64,
+    pub per_particle: u64,
+}
+
 /// Sizes of the resident buffers.
 #[derive(Debug, Clone, Copy)]
 pub struct Sizes {
@@ -140,45 +148,55 @@ impl Sizes {
         records + 1
     }
 
-    /// Every buffer's size in bytes, by name, for the limits check and the memory figure.
-    pub fn buffers(&self) -> Vec<(&'static str, u64)> {
+    /// Every buffer, for the limits check and the memory figure.
+    pub fn buffers(&self) -> Vec<BufferSize> {
         let cap = self.capacity.max(1) as u64;
         let bins = self.max_cells as u64 + 2;
+        let fixed = |name, bytes| BufferSize {
+            name,
+            bytes,
+            per_particle: 0,
+        };
+        let particle = |name, per_particle: u64| BufferSize {
+            name,
+            bytes: per_particle * cap,
+            per_particle,
+        };
         let mut v = vec![
-            ("params", std::mem::size_of::<StepParams>() as u64),
-            ("control", std::mem::size_of::<Control>() as u64),
-            ("dt record", 4 * self.batch as u64),
+            fixed("params", std::mem::size_of::<StepParams>() as u64),
+            fixed("control", std::mem::size_of::<Control>() as u64),
+            fixed("dt record", 4 * self.batch as u64),
         ];
         for _ in 0..2 {
             v.extend([
-                ("positions and velocities", 16 * cap),
-                ("mass, density, h, Ω", 16 * cap),
-                ("previous position, height", 16 * cap),
-                ("acceleration, restraint", 16 * cap),
-                ("ids", 4 * cap),
+                particle("positions and velocities", 16),
+                particle("mass, density, h, Ω", 16),
+                particle("previous position, height", 16),
+                particle("acceleration, restraint", 16),
+                particle("ids", 4),
             ]);
         }
         v.extend([
-            ("sort order", 4 * cap),
-            ("cell counts", 8 * bins),
-            ("cell starts", 4 * (bins + 1)),
-            ("block sums", 4 * bins.div_ceil(256)),
-            ("terrain", 8 * self.terrain_cells.max(1) as u64),
-            ("boundary particles", 16 * self.boundary.max(1) as u64),
-            ("boundary grid", 4 * (self.boundary_cells as u64 + 1)),
-            ("geometry", 16 * self.geo.max(1) as u64),
-            (
+            particle("sort order", 4),
+            fixed("cell counts", 8 * bins),
+            fixed("cell starts", 4 * (bins + 1)),
+            fixed("block sums", 4 * bins.div_ceil(256)),
+            fixed("terrain", 8 * self.terrain_cells.max(1) as u64),
+            fixed("boundary particles", 16 * self.boundary.max(1) as u64),
+            fixed("boundary grid", 4 * (self.boundary_cells as u64 + 1)),
+            fixed("geometry", 16 * self.geo.max(1) as u64),
+            fixed(
                 "statistics",
                 4 * STAT_QUANTITIES as u64 * (self.stat_records() as u64 + 1),
             ),
-            ("speed histogram", 4 * HIST_BINS as u64),
-            ("emission", 4 * self.emit_words.max(4) as u64),
+            fixed("speed histogram", 4 * HIST_BINS as u64),
+            fixed("emission", 4 * self.emit_words.max(4) as u64),
         ]);
         v
     }
 
     pub fn total_bytes(&self) -> u64 {
-        self.buffers().iter().map(|b| b.1).sum()
+        self.buffers().iter().map(|b| b.bytes).sum()
     }
 
     /// Refuses sizes the adapter cannot hold, naming the number that does not fit.
@@ -186,22 +204,15 @@ impl Sizes {
         let max_binding = limits
             .max_storage_buffer_binding_size
             .min(limits.max_buffer_size);
-        for (what, bytes) in self.buffers() {
-            if bytes > max_binding {
-                let per_particle = if what.contains("position")
-                    || what.contains("mass")
-                    || what.contains("acceleration")
-                    || what.contains("previous")
-                {
-                    Some(16)
-                } else {
-                    None
-                };
-                let hint = per_particle
-                    .map(|b| format!("; this adapter holds at most {} particles", max_binding / b))
+        for b in self.buffers() {
+            if b.bytes > max_binding {
+                let hint = max_binding
+                    .checked_div(b.per_particle)
+                    .map(|n| format!("; this adapter holds at most {n} particles"))
                     .unwrap_or_default();
                 return Err(Error::bad(format!(
-                    "the scene does not fit the GPU: the {what} buffer needs {bytes} bytes, the adapter allows {max_binding} per storage buffer (max_storage_buffer_binding_size){hint}"
+                    "the scene does not fit the GPU: the {} buffer needs {} bytes, the adapter allows {max_binding} per storage buffer (max_storage_buffer_binding_size){hint}",
+                    b.name, b.bytes
                 )));
             }
         }
