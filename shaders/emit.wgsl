@@ -6,8 +6,10 @@
 // sort, so new water is sorted, and gets density and forces, in the step that emits it.
 //
 // Per inflow (16 words): 0 pending volume, 1 particle volume, 2 emit depth, 3–4 velocity,
-// 5 constant Q, 6 first table row, 7 table rows (0: constant), 8 first queued point,
-// 9 queued points, 10 points taken, 11 particles emitted. Words are f32 or u32 as named.
+// 5 constant Q, 6 first table row, 7 table rows (0: constant), 8 first word of the point ring,
+// 9 points written to the ring, 10 points taken, 11 particles emitted, 12 ring capacity (points).
+// Words are f32 or u32 as named; 9–11 count from the last upload. The ring lets the host upload
+// only the points it drew since the last batch.
 
 fn ef(k: u32) -> f32 {
     return bitcast<f32>(emit[k]);
@@ -67,13 +69,14 @@ fn emit_particles() {
         let vp = ef(base + 1u);
         var pending = ef(base) + volume(base, t0, t1);
         var taken = emit[base + 10u];
-        let queued = emit[base + 9u];
+        let written = emit[base + 9u];
         let first = emit[base + 8u];
+        let ring = emit[base + 12u];
         let depth = ef(base + 2u);
         let vel = vec2<f32>(ef(base + 3u), ef(base + 4u));
         var emitted = emit[base + 11u];
-        while (pending >= vp && taken < queued && ctl.n_prev < prm.capacity) {
-            let p = row(first + 2u * taken);
+        while (pending >= vp && taken < written && ctl.n_prev < prm.capacity) {
+            let p = row(first + 2u * (taken % ring));
             taken += 1u;
             let slot = ctl.n_prev;
             ctl.n_prev = slot + 1u;

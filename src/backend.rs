@@ -1,7 +1,10 @@
-//! The seam between the run loop and a solver backend. The CPU reference backend implements it
-//! now; the wgpu backend implements the same trait, so the run loop, outputs and dashboard do not
-//! know which one runs.
+//! The seam between the run loop and a solver backend. The CPU reference backend and the wgpu
+//! backend implement it, so the run loop, outputs and dashboard do not know which one runs.
+//!
+//! Every output method is fallible: a GPU readback can fail (device lost, out of memory), and a
+//! backend must never invent a value in its place; the run loop records the real error.
 
+use crate::error::Result;
 use crate::scene::GridSpec;
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
@@ -66,6 +69,12 @@ pub struct Instability {
     pub value: String,
 }
 
+impl From<Instability> for crate::error::Error {
+    fn from(e: Instability) -> Self {
+        crate::error::Error::run(e.to_string())
+    }
+}
+
 /// The particles of the water sheet, for tests and checkpoints.
 #[derive(Debug, Clone, Default)]
 pub struct Snapshot {
@@ -87,25 +96,26 @@ pub trait Backend: Send {
     /// or until `max_steps` steps are taken. Returns whether `t` was reached. The steps taken do
     /// not depend on `max_steps`, so a run that is paused or stopped between calls follows the
     /// same path as one that is not.
-    fn advance(&mut self, t: f64, max_steps: u64) -> Result<bool, Instability>;
+    fn advance(&mut self, t: f64, max_steps: u64) -> std::result::Result<bool, Instability>;
 
     /// Steps until the simulated time is exactly `t`.
-    fn advance_to(&mut self, t: f64) -> Result<(), Instability> {
+    fn advance_to(&mut self, t: f64) -> std::result::Result<(), Instability> {
         while !self.advance(t, u64::MAX)? {}
         Ok(())
     }
-    fn stats(&self) -> FrameStats;
+    fn stats(&self) -> Result<FrameStats>;
     /// Depth d(x) = Σ_j (m_j/ρw) W(x − x_j, h_j) at the centres of `grid`, row 0 south.
-    fn depth_field(&self, grid: &GridSpec) -> Vec<f64>;
+    fn depth_field(&self, grid: &GridSpec) -> Result<Vec<f64>>;
     /// Depth-weighted speed |v| at the centres of `grid` (0 where dry), for the dashboard map.
-    fn speed_field(&self, grid: &GridSpec) -> Vec<f64>;
+    fn speed_field(&self, grid: &GridSpec) -> Result<Vec<f64>>;
     /// Depth at arbitrary local points (gauges).
-    fn depth_at(&self, points: &[DVec2]) -> Vec<f64>;
-    fn snapshot(&self) -> Snapshot;
+    fn depth_at(&self, points: &[DVec2]) -> Result<Vec<f64>>;
+    fn snapshot(&self) -> Result<Snapshot>;
     /// The complete solver state, for checkpoints. Restoring it with [`Backend::load_state`] on a
-    /// backend built from the same scene continues the run exactly (bit for bit on the CPU).
-    fn save_state(&self) -> Vec<u8>;
-    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String>;
+    /// backend built from the same scene continues the run exactly (bit for bit on both
+    /// backends, inflows included).
+    fn save_state(&self) -> Result<Vec<u8>>;
+    fn load_state(&mut self, bytes: &[u8]) -> std::result::Result<(), String>;
     /// Blocking device→host readbacks so far: while stepping (a GPU backend's proof that it does
     /// not copy particles every step) and for outputs (statistics, fields, gauges,
     /// checkpoints). None for a backend without a device.

@@ -105,7 +105,7 @@ pub fn run_one(choice: BackendChoice, n: u64, steps: u64) -> Result<BenchRow> {
     let end = s.spec.time.end;
     let fail = |e: crate::backend::Instability| Error::run(format!("bench: {e}"));
     let b = subject.backend();
-    let particles = b.stats().active;
+    let particles = b.stats()?.active;
     b.advance(end, 2).map_err(fail)?;
     let reads0 = match &subject {
         Subject::Gpu(g) => g.device_readbacks().map_or(0, |r| r.stepping),

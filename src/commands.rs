@@ -158,7 +158,10 @@ fn cmd_run(a: RunArgs) -> Result<()> {
             env!("CARGO_PKG_VERSION"),
             scene.name,
             backend.name(),
-            backend.stats().active + backend.stats().airborne,
+            {
+                let s = backend.stats()?;
+                s.active + s.airborne
+            },
             a.until
                 .unwrap_or(scene.spec.time.end)
                 .min(scene.spec.time.end),
@@ -260,7 +263,7 @@ fn cmd_check(path: &Path, args: &SceneArgs) -> Result<()> {
     let scene = load_scene(Some(path), args)?;
     let backend = CpuBackend::new(&scene);
     let plan = Plan::for_scene(&scene, backend.boundary_count());
-    let st = backend.stats();
+    let st = backend.stats()?;
     let (dt, _) = backend.stable_dt();
     let t = &scene.terrain;
     let (zmin, zmax) = t.min_max();

@@ -29,6 +29,14 @@ impl Error {
         Error::RunFailed(msg.into())
     }
 
+    /// The same kind of error with `note` on a line of its own after the message.
+    pub fn with_context(self, note: &str) -> Self {
+        match self {
+            Error::BadInput(m) => Error::BadInput(format!("{m}\n{note}")),
+            Error::RunFailed(m) => Error::RunFailed(format!("{m}\n{note}")),
+        }
+    }
+
     /// An I/O failure while reading an input the user named.
     pub fn input_io(path: &Path, e: std::io::Error) -> Self {
         Error::BadInput(format!("{}: cannot read: {e}", path.display()))

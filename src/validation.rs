@@ -1,7 +1,7 @@
 //! Analytic validation (DESIGN §8): runs the shipped validation scenes and measures their error
 //! against the exact solutions of `model::analytic`. Used by `freshet validate` and by the tests.
 
-use crate::backend::{Backend, FrameStats, Instability};
+use crate::backend::{Backend, FrameStats};
 use crate::cli::BackendChoice;
 use crate::cpu::CpuBackend;
 use crate::error::{Error, Result};
@@ -23,38 +23,34 @@ pub struct Outcome {
 }
 
 /// Runs `scene` on the CPU backend to time `t` and samples the depth field there.
-pub fn simulate(scene: &Scene, t: f64) -> std::result::Result<Outcome, Instability> {
+pub fn simulate(scene: &Scene, t: f64) -> Result<Outcome> {
     simulate_with(Box::new(CpuBackend::new(scene)), scene, t)
 }
 
 /// [`simulate`] on the backend `choice` resolves to.
 pub fn simulate_on(scene: &Scene, t: f64, choice: BackendChoice) -> Result<Outcome> {
     let b = crate::commands::make_backend(scene, choice)?;
-    simulate_with(b, scene, t).map_err(|e| Error::run(format!("{}: {e}", scene.name)))
+    simulate_with(b, scene, t).map_err(|e| e.with_context(&format!("(scene {})", scene.name)))
 }
 
 /// [`simulate`] on a given backend built from `scene`.
-pub fn simulate_with(
-    mut b: Box<dyn Backend>,
-    scene: &Scene,
-    t: f64,
-) -> std::result::Result<Outcome, Instability> {
-    let particles = b.stats().active;
+pub fn simulate_with(mut b: Box<dyn Backend>, scene: &Scene, t: f64) -> Result<Outcome> {
+    let particles = b.stats()?.active;
     let start = Instant::now();
     let every = scene.spec.time.output_every;
     let mut peak: f64 = 0.0;
     let mut k = 1;
     while (k as f64) * every < t - 1e-12 {
         b.advance_to(k as f64 * every)?;
-        peak = peak.max(b.stats().max_speed);
+        peak = peak.max(b.stats()?.max_speed);
         k += 1;
     }
     b.advance_to(t)?;
     let wall_s = start.elapsed().as_secs_f64();
-    let stats = b.stats();
+    let stats = b.stats()?;
     peak = peak.max(stats.max_speed);
     Ok(Outcome {
-        field: b.depth_field(&scene.field_grid),
+        field: b.depth_field(&scene.field_grid)?,
         grid: scene.field_grid,
         stats,
         wall_s,

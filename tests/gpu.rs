@@ -128,13 +128,13 @@ fn parity(file: &str, steps: u64) -> Option<Parity> {
         k.advance_to(t).unwrap();
     }
     let grid = s.field_grid;
-    let cf = c.depth_field(&grid);
+    let cf = c.depth_field(&grid).unwrap();
     let p = Parity {
-        depth_l1: rel_l1(&g.depth_field(&grid), &cf),
-        control_l1: rel_l1(&k.depth_field(&grid), &cf),
-        cpu: c.stats(),
-        gpu: g.stats(),
-        control: k.stats(),
+        depth_l1: rel_l1(&g.depth_field(&grid).unwrap(), &cf),
+        control_l1: rel_l1(&k.depth_field(&grid).unwrap(), &cf),
+        cpu: c.stats().unwrap(),
+        gpu: g.stats().unwrap(),
+        control: k.stats().unwrap(),
     };
     eprintln!(
         "{file}: t = {:.4} s after {} steps: depth rel L1 gpu {:.3e}, cpu perturbed at f32 resolution {:.3e}",
@@ -171,10 +171,10 @@ fn one_step_from_the_same_state_agrees_on_every_shipped_scene() {
         let mut g = gpu(&s).unwrap();
         let mut c = CpuBackend::new(&s);
         c.advance(s.spec.time.end, 60).unwrap();
-        g.load_state(&c.save_state()).unwrap();
+        g.load_state(&c.save_state().unwrap()).unwrap();
         c.advance(s.spec.time.end, 1).unwrap();
         g.advance(s.spec.time.end, 1).unwrap();
-        let (a, b) = (c.snapshot(), g.snapshot());
+        let (a, b) = (c.snapshot().unwrap(), g.snapshot().unwrap());
         assert_eq!(a.id, b.id, "{file}: same particles");
         // Velocity scale: the fastest particle, or a tenth of the wave speed of the deepest
         // water (a lake at rest has no fast particle).
@@ -195,7 +195,7 @@ fn one_step_from_the_same_state_agrees_on_every_shipped_scene() {
             c.time()
         );
         assert!(drho < 1e-4 && dv < 1e-4 && dx < 1e-4, "{file}");
-        let (cs, gs) = (c.stats(), g.stats());
+        let (cs, gs) = (c.stats().unwrap(), g.stats().unwrap());
         assert_eq!(cs.active, gs.active, "{file}");
         assert_eq!(cs.removed, gs.removed, "{file}");
         close(
@@ -404,16 +404,24 @@ fn gpu_runs_are_reproducible_and_resume_bit_for_bit() {
     run(&mut a, &[5.0, 10.0]);
     let mut a2 = gpu(&s).unwrap();
     run(&mut a2, &[5.0, 10.0]);
-    assert_same_particles("the same run twice", &a.snapshot(), &a2.snapshot());
+    assert_same_particles(
+        "the same run twice",
+        &a.snapshot().unwrap(),
+        &a2.snapshot().unwrap(),
+    );
     let mut c = gpu(&s).unwrap();
     run(&mut c, &[5.0]);
-    let state = c.save_state();
+    let state = c.save_state().unwrap();
     let mut d = gpu(&s).unwrap();
     d.load_state(&state).unwrap();
     run(&mut d, &[10.0]);
     assert_eq!(d.steps(), a.steps());
-    assert_same_particles("resumed at 5 s", &a.snapshot(), &d.snapshot());
-    let st = a.stats();
+    assert_same_particles(
+        "resumed at 5 s",
+        &a.snapshot().unwrap(),
+        &d.snapshot().unwrap(),
+    );
+    let st = a.stats().unwrap();
     assert!(st.removed > 0, "water left through the open edge");
-    assert_eq!(d.stats().removed, st.removed);
+    assert_eq!(d.stats().unwrap().removed, st.removed);
 }

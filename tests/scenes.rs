@@ -22,14 +22,14 @@ fn run_checked(file: &str, sets: &[&str], until: Option<f64>, on: BackendChoice)
     while t < end - 1e-9 {
         t = (t + every).min(end);
         b.advance_to(t).unwrap_or_else(|e| panic!("{file}: {e}"));
-        let st = b.stats();
+        let st = b.stats().unwrap();
         assert_eq!(st.nan_count, 0, "{file}: NaN at t = {t}");
         assert!(
             st.ledger_error <= 1e-6,
             "{file}: ledger error {} at t = {t}",
             st.ledger_error
         );
-        let snap = b.snapshot();
+        let snap = b.snapshot().unwrap();
         for (k, p) in snap.pos.iter().enumerate() {
             for o in &s.obstacles {
                 assert!(
@@ -185,15 +185,15 @@ fn airborne_on(on: BackendChoice) {
         &["water.0.drop_height=5.0", "time.end=4.0", "time.fields=[]"],
     );
     let mut b = backend(&s, on);
-    let st0 = b.stats();
+    let st0 = b.stats().unwrap();
     assert!(st0.airborne > 0 && st0.active == 0);
     b.advance_to(0.5).unwrap();
     assert!(
-        b.stats().airborne == st0.airborne,
+        b.stats().unwrap().airborne == st0.airborne,
         "still falling after 0.5 s (5 m takes 1 s)"
     );
     b.advance_to(4.0).unwrap();
-    let st = b.stats();
+    let st = b.stats().unwrap();
     assert_eq!(st.airborne, 0, "all landed after 4 s");
     assert!(st.ledger_error <= 1e-6 && st.nan_count == 0);
 }
@@ -234,7 +234,7 @@ emit_depth = 0.1
     .unwrap();
     let mut b = backend(&s, on);
     b.advance_to(20.0).unwrap();
-    let st = b.stats();
+    let st = b.stats().unwrap();
     eprintln!(
         "{on:?}: in {} m³ ({} particles), out {} m³ ({}), ledger {:.1e}",
         st.volume_in, st.emitted, st.volume_out, st.removed, st.ledger_error

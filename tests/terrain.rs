@@ -104,7 +104,7 @@ fn merewether_scene_loads_and_steps() {
     use freshet::backend::Backend;
     let mut b = freshet::cpu::CpuBackend::new(&s);
     b.advance_to(5.0).unwrap();
-    let st = b.stats();
+    let st = b.stats().unwrap();
     assert!(st.active > 0 && st.nan_count == 0 && st.ledger_error <= 1e-6);
     // Q · t to within one particle's volume.
     assert!(

@@ -22,6 +22,7 @@ use crate::scene::{GridSpec, Inflow, Scene};
 use glam::DVec2;
 use grid::NeighbourGrid;
 use rayon::prelude::*;
+use std::collections::VecDeque;
 use std::sync::Arc;
 
 /// The particles that density and forces see: the water sheet plus mirror ghosts across closed
@@ -52,6 +53,9 @@ struct InflowState {
     inflow: Inflow,
     /// Volume asked for but not yet emitted (less than one particle's).
     pending: f64,
+    /// Points drawn from the random stream but not yet emitted, taken before new draws. Empty
+    /// in a CPU run; a GPU checkpoint carries the points its device queue still held.
+    queued: VecDeque<DVec2>,
 }
 
 pub struct CpuBackend {
@@ -123,6 +127,7 @@ impl CpuBackend {
                 .map(|f| InflowState {
                     inflow: f.clone(),
                     pending: 0.0,
+                    queued: VecDeque::new(),
                 })
                 .collect(),
             friction_zones: scene.friction_zones.clone(),
@@ -544,7 +549,8 @@ impl CpuBackend {
                 (st.inflow.emit_depth * a, st.inflow.velocity)
             };
             while self.inflows[f].pending >= vp {
-                let Some(p) = self.sample_emission_point(f) else {
+                let queued = self.inflows[f].queued.pop_front();
+                let Some(p) = queued.or_else(|| self.sample_emission_point(f)) else {
                     break;
                 };
                 self.inflows[f].pending -= vp;
@@ -731,7 +737,7 @@ impl Backend for CpuBackend {
         Ok(true)
     }
 
-    fn stats(&self) -> FrameStats {
+    fn stats(&self) -> crate::error::Result<FrameStats> {
         let rw = self.prm.water_density as f64;
         let g = self.prm.gravity as f64;
         let a = self.spacing * self.spacing;
@@ -814,26 +820,26 @@ impl Backend for CpuBackend {
         let expected = self.vol_initial + self.vol_in - self.vol_out;
         st.ledger_error =
             (st.volume - expected).abs() / (self.vol_initial + self.vol_in).max(1e-300);
-        st
+        Ok(st)
     }
 
-    fn depth_field(&self, grid: &GridSpec) -> Vec<f64> {
-        (0..grid.ny)
+    fn depth_field(&self, grid: &GridSpec) -> crate::error::Result<Vec<f64>> {
+        Ok((0..grid.ny)
             .into_par_iter()
             .flat_map_iter(|j| (0..grid.nx).map(move |i| (i, j)))
             .map(|(i, j)| self.depth_point(grid.center(i, j)))
-            .collect()
+            .collect())
     }
 
-    fn speed_field(&self, grid: &GridSpec) -> Vec<f64> {
-        (0..grid.ny)
+    fn speed_field(&self, grid: &GridSpec) -> crate::error::Result<Vec<f64>> {
+        Ok((0..grid.ny)
             .into_par_iter()
             .flat_map_iter(|j| (0..grid.nx).map(move |i| (i, j)))
             .map(|(i, j)| self.speed_point(grid.center(i, j)))
-            .collect()
+            .collect())
     }
 
-    fn save_state(&self) -> Vec<u8> {
+    fn save_state(&self) -> crate::error::Result<Vec<u8>> {
         let mut w = state::Writer(state::MAGIC.to_vec());
         for v in [
             self.t,
@@ -856,6 +862,9 @@ impl Backend for CpuBackend {
             w.u64(v);
         }
         w.f64s(&self.inflows.iter().map(|f| f.pending).collect::<Vec<_>>());
+        for f in &self.inflows {
+            w.vec2s(&f.queued.iter().copied().collect::<Vec<_>>());
+        }
         w.u32s(&self.id);
         for v in [&self.pos, &self.prev, &self.vel, &self.acc] {
             w.vec2s(v);
@@ -871,7 +880,7 @@ impl Backend for CpuBackend {
         ] {
             w.f64s(v);
         }
-        w.0
+        Ok(w.0)
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
@@ -904,6 +913,9 @@ impl Backend for CpuBackend {
         }
         for (f, p) in self.inflows.iter_mut().zip(pending) {
             f.pending = p;
+        }
+        for f in self.inflows.iter_mut() {
+            f.queued = r.vec2s()?.into();
         }
         self.id = r.u32s()?;
         self.pos = r.vec2s()?;
@@ -939,12 +951,12 @@ impl Backend for CpuBackend {
         Ok(())
     }
 
-    fn depth_at(&self, points: &[DVec2]) -> Vec<f64> {
-        points.iter().map(|&p| self.depth_point(p)).collect()
+    fn depth_at(&self, points: &[DVec2]) -> crate::error::Result<Vec<f64>> {
+        Ok(points.iter().map(|&p| self.depth_point(p)).collect())
     }
 
-    fn snapshot(&self) -> Snapshot {
-        Snapshot {
+    fn snapshot(&self) -> crate::error::Result<Snapshot> {
+        Ok(Snapshot {
             id: self.id.clone(),
             pos: self.pos.clone(),
             vel: self.vel.clone(),
@@ -952,7 +964,7 @@ impl Backend for CpuBackend {
             rho: self.rho.clone(),
             h: self.h.clone(),
             airborne: self.z.iter().map(|z| !z.is_nan()).collect(),
-        }
+        })
     }
 }
 
@@ -1071,6 +1083,20 @@ impl CpuBackend {
         for (f, p) in self.inflows.iter_mut().zip(pending) {
             f.pending = *p;
         }
+    }
+
+    /// The emission points each inflow has drawn ahead (see [`InflowState::queued`]).
+    pub fn set_emission_queues(&mut self, queues: &[VecDeque<DVec2>]) {
+        for (f, q) in self.inflows.iter_mut().zip(queues) {
+            f.queued.clone_from(q);
+        }
+    }
+
+    pub fn take_emission_queues(&mut self) -> Vec<VecDeque<DVec2>> {
+        self.inflows
+            .iter_mut()
+            .map(|f| std::mem::take(&mut f.queued))
+            .collect()
     }
 
     /// The id the next emitted particle gets.

@@ -3,7 +3,7 @@
 
 use glam::DVec2;
 
-pub const MAGIC: &[u8; 12] = b"FRESHETCPU01";
+pub const MAGIC: &[u8; 12] = b"FRESHETCPU02";
 
 #[derive(Default)]
 pub struct Writer(pub Vec<u8>);
@@ -52,9 +52,10 @@ impl<'a> Reader<'a> {
         })
     }
     fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
+        let end = self.at.checked_add(n).ok_or("checkpoint is truncated")?;
         let s = self
             .buf
-            .get(self.at..self.at + n)
+            .get(self.at..end)
             .ok_or("checkpoint is truncated")?;
         self.at += n;
         Ok(s)

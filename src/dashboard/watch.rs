@@ -5,7 +5,7 @@
 use crate::backend::FrameStats;
 use crate::error::{Error, Result};
 use crate::run::mapfile::MapLayers;
-use crate::run::{Event, Frame, RunHeader};
+use crate::run::{status, Event, Frame, RunHeader};
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use std::time::SystemTime;
@@ -134,7 +134,25 @@ impl Watcher {
                 message: meta["error"].as_str().map(str::to_string),
                 dir: self.dir.clone(),
             });
+        } else if let Some(pid) = self.dead_writer(&meta) {
+            // Killed, or unable to write even its final status: say so rather than wait.
+            self.done = true;
+            out.push(Event::Done {
+                status: "failed".into(),
+                message: Some(format!(
+                    "the run's process (pid {pid}) ended without recording a final status in run.json (killed, or its run directory became unwritable); resume with: freshet run --resume {}",
+                    self.dir.display()
+                )),
+                dir: self.dir.clone(),
+            });
         }
         out
+    }
+
+    /// The pid of the process writing a "running" run when it is on this host and gone.
+    fn dead_writer(&self, meta: &serde_json::Value) -> Option<u64> {
+        let pid = meta["pid"].as_u64()?;
+        let same_host = meta["host"].as_str() == Some(status::hostname().as_str());
+        (same_host && status::process_alive(pid) == Some(false)).then_some(pid)
     }
 }

@@ -33,7 +33,7 @@ use crate::scene::region::Region;
 use crate::scene::{GridSpec, Scene};
 use glam::DVec2;
 use std::collections::VecDeque;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Mutex;
 
 const SHEET: f32 = -3.0e38;
@@ -74,8 +74,11 @@ pub struct GpuBackend {
     emit_layout: EmitLayout,
     /// Emission points drawn ahead on the host, per inflow (the device takes them in order).
     queues: Vec<VecDeque<DVec2>>,
-    /// Points of each queue on the device now.
-    queued: Vec<u32>,
+    /// Per queue: points written to its device ring and points the device has taken, both
+    /// counted since the last upload. The host queue holds the `written − taken` untaken
+    /// points and any drawn since; only those past `written` are uploaded.
+    written: Vec<u32>,
+    taken: Vec<u32>,
     /// Particle volume of each inflow.
     inflow_vp: Vec<f64>,
     /// Most particles one step can emit.
@@ -94,8 +97,12 @@ pub struct GpuBackend {
     vol_out_base: f64,
     batch_max: u32,
     readbacks: AtomicU64,
-    /// Of those, the ones that ended a batch of steps.
+    /// Of those, the ones made while stepping: the end of each batch, and the download and
+    /// re-upload when the particle capacity grows.
     batch_readbacks: AtomicU64,
+    stepping: AtomicBool,
+    /// Tests: readbacks from this count on fail (`u64::MAX`: never).
+    fail_readbacks_from: AtomicU64,
     probe: Mutex<Option<ProbeBuffer>>,
     /// A device error met outside `advance`, reported by the next `advance`.
     fault: Mutex<Option<String>>,
@@ -331,7 +338,8 @@ impl GpuBackend {
             boundary_start,
             geo,
             queues: vec![VecDeque::new(); scene.inflows.len()],
-            queued: vec![0; scene.inflows.len()],
+            written: vec![0; scene.inflows.len()],
+            taken: vec![0; scene.inflows.len()],
             emit_table,
             emit_layout,
             inflow_vp,
@@ -347,6 +355,8 @@ impl GpuBackend {
             batch_max,
             readbacks: AtomicU64::new(0),
             batch_readbacks: AtomicU64::new(0),
+            stepping: AtomicBool::new(false),
+            fail_readbacks_from: AtomicU64::new(u64::MAX),
             probe: Mutex::new(None),
             fault: Mutex::new(None),
         };
@@ -364,6 +374,15 @@ impl GpuBackend {
         self.readbacks.load(Ordering::Relaxed)
     }
 
+    /// Makes every device→host readback after the next `after` fail, as a lost device would:
+    /// the tests' way to prove that a failed readback reaches the user and is never replaced
+    /// by an invented value.
+    #[doc(hidden)]
+    pub fn inject_readback_failure(&self, after: u64) {
+        self.fail_readbacks_from
+            .store(self.readbacks() + after, Ordering::SeqCst);
+    }
+
     /// Bytes of GPU memory the resident buffers take, and per particle slot.
     pub fn memory(&self) -> (u64, f64) {
         let total = self.res.sizes.total_bytes();
@@ -376,6 +395,11 @@ impl GpuBackend {
         mut enc: wgpu::CommandEncoder,
         copies: &[(&wgpu::Buffer, u64, u64)],
     ) -> Result<Vec<Vec<u8>>> {
+        if self.readbacks() >= self.fail_readbacks_from.load(Ordering::SeqCst) {
+            return Err(Error::run(
+                "cannot read the GPU back: injected readback failure (test)",
+            ));
+        }
         let total: u64 = copies.iter().map(|c| c.2.next_multiple_of(4)).sum();
         let staging = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
@@ -411,6 +435,9 @@ impl GpuBackend {
             })
             .map_err(|e| Error::run(format!("GPU device lost or timed out: {e}")))?;
         self.readbacks.fetch_add(1, Ordering::Relaxed);
+        if self.stepping.load(Ordering::Relaxed) {
+            self.batch_readbacks.fetch_add(1, Ordering::Relaxed);
+        }
         let data = slice
             .get_mapped_range()
             .map_err(|e| Error::run(format!("cannot read the GPU back: {e}")))?;
@@ -557,7 +584,8 @@ impl GpuBackend {
                 at + 4 * 9,
                 bytemuck::cast_slice(&[0u32; 3]),
             );
-            self.queued[k] = 0;
+            self.written[k] = 0;
+            self.taken[k] = 0;
         }
         // Sort once (set 0 → set 1) and prime the dt reductions with a kick of length 0.
         let mut enc = self.encoder();
@@ -607,19 +635,25 @@ impl GpuBackend {
         let total: usize = self.queues.iter().map(|q| q.len()).sum();
         self.reserve(self.n_alive as usize + total)?;
         for (f, q) in self.queues.iter().enumerate() {
-            let pts: Vec<f32> = q.iter().flat_map(|p| [p.x as f32, p.y as f32]).collect();
+            // Only the points past what the ring already holds go up, each in its ring slot.
+            let on_device = (self.written[f] - self.taken[f]) as usize;
+            if q.len() == on_device {
+                continue;
+            }
             let first = self.emit_layout.queue_first[f] as u64;
             let queue = &self.ctx.queue;
-            if !pts.is_empty() {
-                queue.write_buffer(&self.res.emit, 4 * first, bytemuck::cast_slice(&pts));
+            for (k, p) in q.iter().enumerate().skip(on_device) {
+                let slot = (self.taken[f] as u64 + k as u64) % cap as u64;
+                let xy = [p.x as f32, p.y as f32];
+                queue.write_buffer(
+                    &self.res.emit,
+                    4 * (first + 2 * slot),
+                    bytemuck::cast_slice(&xy),
+                );
             }
+            self.written[f] = self.taken[f] + q.len() as u32;
             let at = 4 * (emit::RECORD * f) as u64;
-            queue.write_buffer(
-                &self.res.emit,
-                at + 4 * 9,
-                bytemuck::cast_slice(&[q.len() as u32, 0]),
-            );
-            self.queued[f] = q.len() as u32;
+            queue.write_buffer(&self.res.emit, at + 4 * 9, &self.written[f].to_le_bytes());
         }
         Ok(total as u32)
     }
@@ -632,9 +666,9 @@ impl GpuBackend {
         let mut pending = Vec::new();
         for (f, q) in self.queues.iter_mut().enumerate() {
             let r = &records[emit::RECORD * f..emit::RECORD * (f + 1)];
-            let taken = (r[10] as usize).min(q.len());
+            let taken = ((r[10] - self.taken[f]) as usize).min(q.len());
             q.drain(..taken);
-            self.queued[f] -= taken as u32;
+            self.taken[f] = r[10];
             emitted += r[11] as u64;
             vol_in += r[11] as f64 * self.inflow_vp[f];
             pending.push(f32::from_bits(r[0]) as f64);
@@ -736,7 +770,6 @@ impl GpuBackend {
             Ok(x) => x,
             Err(e) => return Err(fail(self, e)),
         };
-        self.batch_readbacks.fetch_add(1, Ordering::Relaxed);
         let c: Control = bytemuck::pod_read_unaligned(&out[0]);
         let dts: Vec<f32> = bytemuck::pod_collect_to_vec(&out[1]);
         if records > 0 {
@@ -894,16 +927,6 @@ impl GpuBackend {
         let out = self.finish_and_read(enc, &[(&pb.buf, 0, 16 * pts.len() as u64)])?;
         let v: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&out[0]);
         Ok(v.iter().map(|r| [r[2], r[3]]).collect())
-    }
-
-    fn probe_or_fault(&self, pts: &[DVec2]) -> Vec<[f32; 2]> {
-        match self.probe_points(pts) {
-            Ok(v) => v,
-            Err(e) => {
-                *self.fault.lock().expect("fault lock") = Some(e.to_string());
-                vec![[f32::NAN; 2]; pts.len()]
-            }
-        }
     }
 
     fn gpu_stats(&self) -> Result<FrameStats> {
@@ -1112,7 +1135,10 @@ impl Backend for GpuBackend {
                 .min(by_work)
                 .min((max_steps - taken) as f64)
                 .max(1.0) as u32;
-            let k = self.batch(target, budget)?;
+            self.stepping.store(true, Ordering::Relaxed);
+            let k = self.batch(target, budget);
+            self.stepping.store(false, Ordering::Relaxed);
+            let k = k?;
             taken += k as u64;
             if k == 0 && self.clock.t < target - eps {
                 return Err(Instability {
@@ -1127,73 +1153,49 @@ impl Backend for GpuBackend {
         Ok(true)
     }
 
-    fn stats(&self) -> FrameStats {
-        match self.gpu_stats() {
-            Ok(s) => s,
-            Err(e) => {
-                *self.fault.lock().expect("fault lock") = Some(e.to_string());
-                FrameStats {
-                    t: self.clock.t,
-                    step: self.clock.step,
-                    nan_count: 1,
-                    ..Default::default()
-                }
-            }
-        }
+    fn stats(&self) -> Result<FrameStats> {
+        self.gpu_stats()
     }
 
-    fn depth_field(&self, grid: &GridSpec) -> Vec<f64> {
-        self.probe_or_fault(&cell_centres(grid))
-            .iter()
-            .map(|r| r[0] as f64)
-            .collect()
+    fn depth_field(&self, grid: &GridSpec) -> Result<Vec<f64>> {
+        let probed = self.probe_points(&cell_centres(grid))?;
+        Ok(probed.iter().map(|r| r[0] as f64).collect())
     }
 
-    fn speed_field(&self, grid: &GridSpec) -> Vec<f64> {
-        self.probe_or_fault(&cell_centres(grid))
-            .iter()
-            .map(|r| r[1] as f64)
-            .collect()
+    fn speed_field(&self, grid: &GridSpec) -> Result<Vec<f64>> {
+        let probed = self.probe_points(&cell_centres(grid))?;
+        Ok(probed.iter().map(|r| r[1] as f64).collect())
     }
 
-    fn depth_at(&self, points: &[DVec2]) -> Vec<f64> {
-        self.probe_or_fault(points)
-            .iter()
-            .map(|r| r[0] as f64)
-            .collect()
+    fn depth_at(&self, points: &[DVec2]) -> Result<Vec<f64>> {
+        let probed = self.probe_points(points)?;
+        Ok(probed.iter().map(|r| r[0] as f64).collect())
     }
 
-    fn snapshot(&self) -> Snapshot {
-        match self.download() {
-            Ok(p) => Snapshot {
-                airborne: p.z.iter().map(|z| !z.is_nan()).collect(),
-                id: p.id,
-                pos: p.pos,
-                vel: p.vel,
-                mass: p.mass,
-                rho: p.rho,
-                h: p.h,
-            },
-            Err(e) => {
-                *self.fault.lock().expect("fault lock") = Some(e.to_string());
-                Snapshot::default()
-            }
-        }
+    fn snapshot(&self) -> Result<Snapshot> {
+        let p = self.download()?;
+        Ok(Snapshot {
+            airborne: p.z.iter().map(|z| !z.is_nan()).collect(),
+            id: p.id,
+            pos: p.pos,
+            vel: p.vel,
+            mass: p.mass,
+            rho: p.rho,
+            h: p.h,
+        })
     }
 
-    fn save_state(&self) -> Vec<u8> {
-        let parts = match self.download() {
-            Ok(p) => p,
-            Err(e) => {
-                *self.fault.lock().expect("fault lock") = Some(e.to_string());
-                return vec![];
-            }
-        };
+    fn save_state(&self) -> Result<Vec<u8>> {
+        let parts = self.download()?;
         let mut host = self.host.lock().expect("host lock");
         host.set_particles(parts);
         host.set_clock(self.clock);
+        // The points drawn ahead for the device are part of the state: a resumed run must
+        // emit exactly these before it draws new ones.
+        host.set_emission_queues(&self.queues);
         let bytes = host.save_state();
         host.take_particles();
+        host.set_emission_queues(&vec![VecDeque::new(); self.queues.len()]);
         bytes
     }
 
@@ -1212,10 +1214,13 @@ impl Backend for GpuBackend {
             self.clock = host.clock();
             host.take_particles()
         };
-        // Points drawn before the restored random stream are not this run's.
-        for q in &mut self.queues {
-            q.clear();
-        }
+        // The points the checkpointed run had drawn ahead come back first (the host's random
+        // stream continues after them).
+        self.queues = self
+            .host
+            .get_mut()
+            .expect("host lock")
+            .take_emission_queues();
         self.upload(&parts).map_err(|e| e.to_string())
     }
 }

@@ -81,6 +81,7 @@ pub fn table(
             }
         }
         r[8] = queue_first[k] as u32;
+        r[12] = queue_capacity as u32;
     }
     let n = words.len();
     (

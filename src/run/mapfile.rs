@@ -40,18 +40,22 @@ pub fn terrain_layer(scene: &Scene, grid: &GridSpec) -> Vec<f32> {
 
 impl MapLayers {
     /// The depth and speed maps now, with the run's terrain layer from [`terrain_layer`].
-    pub fn sample(backend: &dyn Backend, grid: &GridSpec, terrain: &[f32]) -> MapLayers {
+    pub fn sample(
+        backend: &dyn Backend,
+        grid: &GridSpec,
+        terrain: &[f32],
+    ) -> crate::error::Result<MapLayers> {
         let depth = backend
-            .depth_field(grid)
+            .depth_field(grid)?
             .into_iter()
             .map(|v| v as f32)
             .collect();
         let speed = backend
-            .speed_field(grid)
+            .speed_field(grid)?
             .into_iter()
             .map(|v| v as f32)
             .collect();
-        MapLayers {
+        Ok(MapLayers {
             nx: grid.nx,
             ny: grid.ny,
             t: backend.time(),
@@ -59,7 +63,7 @@ impl MapLayers {
             depth,
             speed,
             terrain: terrain.to_vec(),
-        }
+        })
     }
 
     pub fn to_bytes(&self) -> Vec<u8> {
@@ -85,8 +89,9 @@ impl MapLayers {
         let (nx, ny) = (u32_at(8), u32_at(12));
         let t = f64::from_le_bytes(b[16..24].try_into().unwrap());
         let step = u64::from_le_bytes(b[24..32].try_into().unwrap());
+        // Sizes come from the file: checked, so a damaged file is refused, never a panic.
         let n = nx.checked_mul(ny)?;
-        if b.len() != 32 + 12 * n {
+        if Some(b.len()) != n.checked_mul(12).and_then(|x| x.checked_add(32)) {
             return None;
         }
         let layer = |k: usize| -> Vec<f32> {

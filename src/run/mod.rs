@@ -6,12 +6,17 @@
 pub mod checkpoint;
 pub mod mapfile;
 
+pub mod outputs;
+pub mod status;
+
 use crate::backend::{Backend, FrameStats};
 use crate::error::{Error, Result};
-use crate::report::{raster, write_atomic, LineStream};
-use crate::scene::{GridSpec, Scene};
+use crate::report::write_atomic;
+use crate::scene::Scene;
 use mapfile::MapLayers;
-use serde_json::json;
+use outputs::{Ending, Output, Sample};
+use status::{Outcome, RunRecord};
+use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -117,7 +122,6 @@ pub struct RunSummary {
     pub last: FrameStats,
     pub wall_s: f64,
     pub status: String,
-    pub fields: Vec<(f64, PathBuf)>,
 }
 
 /// Where a resumed run picks up.
@@ -216,19 +220,30 @@ fn remove_stale_temporaries(dir: &Path) {
     }
 }
 
-fn truncate(path: &Path, len: u64) -> Result<()> {
-    if path.exists() {
-        let f = std::fs::OpenOptions::new()
-            .write(true)
-            .open(path)
-            .map_err(|e| Error::output_io(path, e))?;
-        f.set_len(len).map_err(|e| Error::output_io(path, e))?;
+/// How a run's stepping ended, when it did not fail.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Stop {
+    Finished,
+    Stopped,
+}
+
+/// The loop's position: the next output target and the last frame's figures.
+struct Progress {
+    next: usize,
+    last: Option<FrameStats>,
+    wall_before: f64,
+    started: Instant,
+}
+
+impl Progress {
+    fn wall(&self) -> f64 {
+        self.wall_before + self.started.elapsed().as_secs_f64()
     }
-    Ok(())
 }
 
 /// Runs `scene` on `backend` to the end (or until stopped), writing the run directory. With
 /// `resume`, continues that run directory from its checkpoint instead of starting a new one.
+/// Whatever happens once the directory exists, `run.json` ends with the true status.
 pub fn run(
     scene: &Scene,
     backend: &mut dyn Backend,
@@ -241,268 +256,255 @@ pub fn run(
         .until
         .unwrap_or(scene.spec.time.end)
         .min(scene.spec.time.end);
-    let grid = scene.field_grid;
-    let mut max_depth = vec![0.0f64; grid.nx * grid.ny];
-    let (dir, first_target, wall_before) = match resume {
+    let (dir, checkpoint) = open_run_dir(scene, backend, opts, resume)?;
+    let record = RunRecord::new(
+        &dir,
+        scene,
+        &backend.name(),
+        &opts.command,
+        &opts.scene_dir,
+        end,
+    );
+    let mut progress = Progress {
+        next: checkpoint.as_ref().map_or(0, |c| c.header.next_target),
+        last: None,
+        wall_before: checkpoint.as_ref().map_or(0.0, |c| c.header.wall_s),
+        started: Instant::now(),
+    };
+    let running = Outcome {
+        status: "running",
+        wall_s: progress.wall_before,
+        last: None,
+        error: None,
+        readbacks: None,
+    };
+    record.write(&running)?;
+    let events = RefCell::new(events);
+    (events.borrow_mut())(Event::Started(RunHeader {
+        scene: scene.name.clone(),
+        backend: backend.name(),
+        dir: dir.clone(),
+        end,
+    }));
+    let mut outputs = Vec::new();
+    let stepped = outputs::standard(scene, &dir, opts, checkpoint.is_none(), &events)
+        .and_then(|o| {
+            outputs = o;
+            restore_outputs(&mut outputs, checkpoint.as_ref())
+        })
+        .and_then(|()| {
+            step_through(
+                &dir,
+                scene,
+                backend,
+                opts,
+                control,
+                end,
+                &mut outputs,
+                &mut progress,
+            )
+        })
+        .and_then(|stop| {
+            // A clean stop keeps a checkpoint to resume from; a finished run keeps its final
+            // state, for extending it later and for comparing runs bit for bit.
+            take_checkpoint(&dir, backend, &outputs, &progress, opts.keep_checkpoints)?;
+            if stop == Stop::Stopped {
+                progress.last = Some(backend.stats()?);
+            }
+            Ok(stop)
+        });
+    // Every output finishes, whatever happened; the first error is the run's.
+    let last = progress.last.take();
+    let status = match &stepped {
+        Ok(Stop::Finished) => "finished",
+        Ok(Stop::Stopped) => "stopped",
+        Err(_) => "failed",
+    };
+    let ending = Ending {
+        status,
+        last: last.as_ref(),
+    };
+    let finished = outputs
+        .iter_mut()
+        .map(|o| o.finish(&ending))
+        .fold(Ok(()), Result::and);
+    drop(outputs);
+    let result = stepped.and_then(|stop| finished.map(|()| stop));
+    let message = result.as_ref().err().map(|e| e.to_string());
+    let wall = progress.wall();
+    let outcome = Outcome {
+        status: if result.is_ok() { status } else { "failed" },
+        wall_s: wall,
+        last: last.as_ref(),
+        error: message.as_deref(),
+        readbacks: backend.device_readbacks(),
+    };
+    let recorded = record.write(&outcome);
+    (events.borrow_mut())(Event::Done {
+        status: outcome.status.into(),
+        message: message.clone(),
+        dir: dir.clone(),
+    });
+    let kept = |e: Error| e.with_context(&format!("(outputs so far kept in {})", dir.display()));
+    result.map_err(kept)?;
+    recorded?;
+    Ok(RunSummary {
+        dir,
+        last: last.clone().unwrap_or_default(),
+        wall_s: wall,
+        status: outcome.status.into(),
+    })
+}
+
+/// A fresh run directory with its `scene.toml`, or the resumed one with the backend restored
+/// from its newest checkpoint.
+fn open_run_dir(
+    scene: &Scene,
+    backend: &mut dyn Backend,
+    opts: &RunOptions,
+    resume: Option<Resume>,
+) -> Result<(PathBuf, Option<checkpoint::Checkpoint>)> {
+    match resume {
         None => {
             let dir = make_run_dir(&opts.out, &scene.name)?;
             let scene_toml = toml::to_string(&scene.spec)
                 .map_err(|e| Error::run(format!("cannot serialise the scene: {e}")))?;
             write_atomic(&dir.join("scene.toml"), scene_toml.as_bytes())?;
-            (dir, 0, 0.0)
+            Ok((dir, None))
         }
         Some(r) => {
-            let h = &r.checkpoint.header;
-            if r.checkpoint.max_depth.len() != max_depth.len() {
-                return Err(Error::bad(format!(
-                    "{}: checkpoint's max-depth raster does not match the scene's field grid",
-                    r.dir.display()
-                )));
-            }
             backend
                 .load_state(&r.checkpoint.state)
                 .map_err(|e| Error::bad(format!("{}: {e}", r.dir.display())))?;
-            max_depth.clone_from(&r.checkpoint.max_depth);
-            truncate(&r.dir.join("stats.jsonl"), h.stats_bytes)?;
-            truncate(&r.dir.join("gauges.csv"), h.gauges_bytes)?;
             remove_stale_temporaries(&r.dir);
-            (r.dir, h.next_target, h.wall_s)
+            Ok((r.dir, Some(r.checkpoint)))
         }
-    };
-    let started = chrono::Local::now();
-    let backend_name = backend.name();
-    let run_json = |status: &str,
-                    wall: f64,
-                    last: Option<&FrameStats>,
-                    error: Option<&str>,
-                    readbacks: Option<crate::backend::Readbacks>| {
-        json!({
-            "freshet": env!("CARGO_PKG_VERSION"),
-            "scene": scene.name,
-            "scene_dir": opts.scene_dir,
-            "command": opts.command,
-            "backend": backend_name,
-            // Blocking device→host readbacks of this session (GPU backend): while stepping (one
-            // per batch) and for outputs; and the stepping ones per step of the run.
-            "device_readbacks": readbacks,
-            "stepping_readbacks_per_step": readbacks.zip(last).map(|(r, l)| r.stepping as f64 / l.step.max(1) as f64),
-            "started": started.to_rfc3339(),
-            "status": status,
-            "error": error,
-            "wall_s": wall,
-            "sim_end_s": end,
-            "params": scene.params,
-            "spacing": scene.spacing,
-            "terrain": { "nx": scene.terrain.nx, "ny": scene.terrain.ny, "dx": scene.terrain.dx, "dy": scene.terrain.dy,
-                         "origin": [scene.terrain.origin.x, scene.terrain.origin.y] },
-            "last": last,
-        })
-    };
-    let write_run_json = |v: serde_json::Value| {
-        write_atomic(
-            &dir.join("run.json"),
-            serde_json::to_string_pretty(&v).unwrap().as_bytes(),
-        )
-    };
-    write_run_json(run_json("running", wall_before, None, None, None))?;
-    events(Event::Started(RunHeader {
-        scene: scene.name.clone(),
-        backend: backend_name.clone(),
-        dir: dir.clone(),
-        end,
-    }));
-
-    let stats_path = dir.join("stats.jsonl");
-    let gauges_path = dir.join("gauges.csv");
-    let mut stats = LineStream::create(&stats_path, None)?;
-    let mut gauges = if scene.gauges.is_empty() {
-        None
-    } else {
-        let fresh = !gauges_path.exists()
-            || std::fs::metadata(&gauges_path)
-                .map(|m| m.len() == 0)
-                .unwrap_or(true);
-        let cols: Vec<String> = scene
-            .gauges
-            .iter()
-            .flat_map(|(n, _)| [format!("{n}_depth"), format!("{n}_level")])
-            .collect();
-        let header = format!("t,{}", cols.join(","));
-        Some(LineStream::create(
-            &gauges_path,
-            fresh.then_some(header.as_str()),
-        )?)
-    };
-    let fields_dir = dir.join("fields");
-    if !scene.spec.time.fields.is_empty() {
-        std::fs::create_dir_all(&fields_dir).map_err(|e| Error::output_io(&fields_dir, e))?;
     }
-    let coarse: GridSpec = mapfile::coarse_grid(scene, 256);
-    let coarse_terrain = mapfile::terrain_layer(scene, &coarse);
-    let all_targets = targets(scene, end);
+}
 
-    let t0 = Instant::now();
-    let mut fields = Vec::new();
-    let mut last = backend.stats();
-    let (mut last_wall, mut last_steps) = (wall_before, last.step);
-    let mut last_checkpoint = Instant::now();
-    let mut frames_since_checkpoint = 0u64;
-    let mut outcome: Result<()> = Ok(());
-    let mut status = "finished";
-    let mut next = first_target;
-    let file_len = |p: &Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
-    let take_checkpoint =
-        |backend: &dyn Backend, next: usize, wall: f64, max_depth: &[f64]| -> Result<()> {
-            let header = checkpoint::Header {
-                version: env!("CARGO_PKG_VERSION").into(),
-                backend: backend.name(),
-                next_target: next,
-                t: backend.time(),
-                step: backend.steps(),
-                stats_bytes: file_len(&stats_path),
-                gauges_bytes: file_len(&gauges_path),
-                wall_s: wall,
-                max_depth_len: max_depth.len(),
-            };
-            let c = checkpoint::Checkpoint {
-                header,
-                max_depth: max_depth.to_vec(),
-                state: backend.save_state(),
-            };
-            checkpoint::write(&dir, &c, opts.keep_checkpoints).map(|_| ())
+fn restore_outputs(
+    outputs: &mut [Box<dyn Output + '_>],
+    checkpoint: Option<&checkpoint::Checkpoint>,
+) -> Result<()> {
+    let Some(c) = checkpoint else { return Ok(()) };
+    for o in outputs.iter_mut() {
+        if let Some(bytes) = c.section(o.name()) {
+            o.restore(bytes)?;
+        }
+    }
+    Ok(())
+}
+
+/// Steps from target to target, handing each output its sample, until the end, a stop or a
+/// failure.
+fn step_through(
+    dir: &Path,
+    scene: &Scene,
+    backend: &mut dyn Backend,
+    opts: &RunOptions,
+    control: &Control,
+    end: f64,
+    outputs: &mut [Box<dyn Output + '_>],
+    progress: &mut Progress,
+) -> Result<Stop> {
+    let all_targets = targets(scene, end);
+    let mut schedule = checkpoint::Schedule::new(opts.checkpoint_frames, opts.checkpoint_minutes);
+    let first = backend.stats()?;
+    let (mut last_wall, mut last_steps) = (progress.wall_before, first.step);
+    progress.last = Some(first);
+    while progress.next < all_targets.len() {
+        let (t, field_only) = all_targets[progress.next];
+        if advance_answering(backend, control, t, &scene.name)? == Stop::Stopped {
+            return Ok(Stop::Stopped);
+        }
+        let stats = if field_only {
+            None
+        } else {
+            Some(backend.stats()?)
         };
-    'frames: while next < all_targets.len() {
-        let (t, field_only) = all_targets[next];
-        // Advance in bounded chunks so that q, p and signals are answered promptly.
-        loop {
-            if control.stopping() {
-                status = "stopped";
-                break 'frames;
-            }
-            if control.paused() {
-                control.idle.store(true, Ordering::SeqCst);
-                std::thread::sleep(Duration::from_millis(20));
-                continue;
-            }
-            control.idle.store(false, Ordering::SeqCst);
-            match backend.advance(t, 32) {
-                Ok(true) => break,
-                Ok(false) => {}
-                Err(e) => {
-                    outcome = Err(Error::run(format!("{}: {e}", scene.name)));
-                    status = "failed";
-                    break 'frames;
-                }
-            }
+        let wall = progress.wall();
+        let steps_per_s = match &stats {
+            Some(s) if wall > last_wall => (s.step - last_steps) as f64 / (wall - last_wall),
+            _ => 0.0,
+        };
+        let at = Sample::new(&*backend, scene, t, stats.as_ref(), wall, steps_per_s);
+        for o in outputs.iter_mut() {
+            o.frame(&at)?;
         }
-        let depth = backend.depth_field(&grid);
-        if scene.spec.time.fields.contains(&t) {
-            let path = fields_dir.join(format!("depth_{}.asc", time_label(t)));
-            write_atomic(&path, raster::asc(&grid, &depth, -9999.0).as_bytes())?;
-            fields.push((t, path));
+        progress.next += 1;
+        let Some(s) = stats else { continue };
+        (last_wall, last_steps) = (wall, s.step);
+        let bad = s.ledger_error > 1e-6 || s.nan_count > 0;
+        let message = format!(
+            "{}: volume ledger error {:.3e} (limit 1e-6) and {} non-finite particles at t = {} s, step {}",
+            scene.name, s.ledger_error, s.nan_count, s.t, s.step
+        );
+        progress.last = Some(s);
+        if bad {
+            return Err(Error::run(message));
         }
-        next += 1;
-        if field_only {
+        if schedule.frame() && progress.next < all_targets.len() {
+            take_checkpoint(dir, backend, outputs, progress, opts.keep_checkpoints)?;
+            schedule.taken();
+        }
+    }
+    Ok(Stop::Finished)
+}
+
+/// Steps to `t` in bounded chunks, so that q, p and signals are answered promptly.
+fn advance_answering(
+    backend: &mut dyn Backend,
+    control: &Control,
+    t: f64,
+    name: &str,
+) -> Result<Stop> {
+    loop {
+        if control.stopping() {
+            return Ok(Stop::Stopped);
+        }
+        if control.paused() {
+            control.idle.store(true, Ordering::SeqCst);
+            std::thread::sleep(Duration::from_millis(20));
             continue;
         }
-        for (m, d) in max_depth.iter_mut().zip(&depth) {
-            *m = m.max(*d);
-        }
-        let s = backend.stats();
-        if let Some(g) = gauges.as_mut() {
-            let pts: Vec<_> = scene.gauges.iter().map(|g| g.1).collect();
-            let d = backend.depth_at(&pts);
-            let cols: Vec<String> = pts
-                .iter()
-                .zip(&d)
-                .flat_map(|(p, d)| {
-                    [
-                        format!("{d:.6e}"),
-                        format!("{:.6e}", d + scene.terrain.height_at(*p)),
-                    ]
-                })
-                .collect();
-            g.line(&format!("{t},{}", cols.join(",")))?;
-        }
-        let wall = wall_before + t0.elapsed().as_secs_f64();
-        let steps_per_s = if wall > last_wall {
-            (s.step - last_steps) as f64 / (wall - last_wall)
-        } else {
-            0.0
-        };
-        last_wall = wall;
-        last_steps = s.step;
-        let mut line = serde_json::to_value(&s).unwrap();
-        line["steps_per_s"] = json!(steps_per_s);
-        line["wall_s"] = json!(wall);
-        stats.line(&line.to_string())?;
-        let map = MapLayers::sample(backend, &coarse, &coarse_terrain);
-        write_atomic(&dir.join("depth.bin"), &map.to_bytes())?;
-        if opts.log {
-            println!("{}", log_line(&s));
-        }
-        events(Event::Frame(Box::new(Frame {
-            stats: s.clone(),
-            steps_per_s,
-            wall_s: wall,
-            map,
-        })));
-        last = s;
-        if last.ledger_error > 1e-6 || last.nan_count > 0 {
-            outcome = Err(Error::run(format!(
-                "{}: volume ledger error {:.3e} (limit 1e-6) or {} NaN at t = {} s, step {}",
-                scene.name, last.ledger_error, last.nan_count, last.t, last.step
-            )));
-            status = "failed";
-            break;
-        }
-        frames_since_checkpoint += 1;
-        let due_frames =
-            opts.checkpoint_frames > 0 && frames_since_checkpoint >= opts.checkpoint_frames;
-        let due_time = opts.checkpoint_minutes > 0.0
-            && last_checkpoint.elapsed().as_secs_f64() >= 60.0 * opts.checkpoint_minutes;
-        if (due_frames || due_time) && next < all_targets.len() {
-            take_checkpoint(backend, next, wall, &max_depth)?;
-            last_checkpoint = Instant::now();
-            frames_since_checkpoint = 0;
+        control.idle.store(false, Ordering::SeqCst);
+        match backend.advance(t, 32) {
+            Ok(true) => return Ok(Stop::Finished),
+            Ok(false) => {}
+            Err(e) => return Err(Error::run(format!("{name}: {e}"))),
         }
     }
-    let wall = wall_before + t0.elapsed().as_secs_f64();
-    if status == "stopped" {
-        // A clean stop: a checkpoint to resume from, at the state reached.
-        take_checkpoint(backend, next, wall, &max_depth)?;
-        last = backend.stats();
-    } else if status == "finished" {
-        // The final state, for extending the run later and for comparing runs bit for bit.
-        take_checkpoint(backend, next, wall, &max_depth)?;
-    }
-    if scene.spec.output.max_depth {
-        write_atomic(
-            &dir.join("max_depth.asc"),
-            raster::asc(&grid, &max_depth, -9999.0).as_bytes(),
-        )?;
-    }
-    let message = outcome.as_ref().err().map(|e| e.to_string());
-    write_run_json(run_json(
-        status,
-        wall,
-        Some(&last),
-        message.as_deref(),
-        backend.device_readbacks(),
-    ))?;
-    events(Event::Done {
-        status: status.into(),
-        message: message.clone(),
-        dir: dir.clone(),
-    });
-    outcome.map_err(|e| Error::run(format!("{e}\n(outputs so far kept in {})", dir.display())))?;
-    Ok(RunSummary {
-        dir,
-        last,
-        wall_s: wall,
-        status: status.into(),
-        fields,
-    })
+}
+
+fn take_checkpoint(
+    dir: &Path,
+    backend: &dyn Backend,
+    outputs: &[Box<dyn Output + '_>],
+    progress: &Progress,
+    keep: usize,
+) -> Result<()> {
+    let sections: Vec<(String, Vec<u8>)> = outputs
+        .iter()
+        .map(|o| (o.name().to_string(), o.save()))
+        .collect();
+    let header = checkpoint::Header {
+        version: env!("CARGO_PKG_VERSION").into(),
+        backend: backend.name(),
+        next_target: progress.next,
+        t: backend.time(),
+        step: backend.steps(),
+        wall_s: progress.wall(),
+        sections: sections
+            .iter()
+            .map(|(n, b)| (n.clone(), b.len() as u64))
+            .collect(),
+    };
+    let c = checkpoint::Checkpoint {
+        header,
+        sections,
+        state: backend.save_state()?,
+    };
+    checkpoint::write(dir, &c, keep).map(|_| ())
 }
 
 /// Loads what `--resume RUN_DIR` needs: the resolved scene (relative paths against the original

@@ -1,0 +1,39 @@
+//! `fields/depth_<t>.asc`: the depth on the scene's field grid at each of `time.fields`.
+
+use super::{Output, Sample};
+use crate::error::{Error, Result};
+use crate::report::{raster, write_atomic};
+use crate::run::time_label;
+use crate::scene::Scene;
+use std::path::{Path, PathBuf};
+
+pub struct DepthFields {
+    dir: PathBuf,
+    times: Vec<f64>,
+}
+
+impl DepthFields {
+    pub fn create(run: &Path, scene: &Scene) -> Result<DepthFields> {
+        let dir = run.join("fields");
+        std::fs::create_dir_all(&dir).map_err(|e| Error::output_io(&dir, e))?;
+        Ok(DepthFields {
+            dir,
+            times: scene.spec.time.fields.clone(),
+        })
+    }
+}
+
+impl Output for DepthFields {
+    fn name(&self) -> &'static str {
+        "fields"
+    }
+
+    fn frame(&mut self, at: &Sample) -> Result<()> {
+        if !self.times.contains(&at.t) {
+            return Ok(());
+        }
+        let path = self.dir.join(format!("depth_{}.asc", time_label(at.t)));
+        let grid = &at.scene.field_grid;
+        write_atomic(&path, raster::asc(grid, at.depth()?, -9999.0).as_bytes())
+    }
+}
