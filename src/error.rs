@@ -50,24 +50,38 @@ impl Error {
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
-/// 1-based line and column of a byte offset in `text`.
+/// 1-based line and column (in characters, as an editor counts them) of a byte offset in `text`.
 pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let offset = offset.min(text.len());
+    let mut offset = offset.min(text.len());
+    while !text.is_char_boundary(offset) {
+        offset -= 1;
+    }
     let before = &text[..offset];
     let line = before.matches('\n').count() + 1;
-    let col = before.rfind('\n').map_or(offset, |p| offset - p - 1) + 1;
-    (line, col)
+    let line_start = before.rfind('\n').map_or(0, |p| p + 1);
+    (line, before[line_start..].chars().count() + 1)
 }
 
-/// `file:line:col: message`, followed by the offending line and a caret under the column.
+/// `file:line:col: message`, then the offending line with a caret under the column (drawn by
+/// annotate-snippets, which counts columns in characters, so text such as "ü" before the
+/// error does not shift it).
 pub fn located(file: &str, text: &str, offset: usize, msg: &str) -> String {
+    use annotate_snippets::{AnnotationKind, Group, Level, Renderer, Snippet};
     let (line, col) = line_col(text, offset);
-    let src = text.lines().nth(line - 1).unwrap_or("");
-    format!(
-        "{file}:{line}:{col}: {msg}\n  | {src}\n  | {caret:>width$}",
-        caret = "^",
-        width = col
-    )
+    let mut at = offset.min(text.len());
+    while !text.is_char_boundary(at) {
+        at -= 1;
+    }
+    let end = text[at..].chars().next().map_or(at, |c| at + c.len_utf8());
+    // Point at one character; at a line's end, at the end itself.
+    let span = if end > at && &text[at..end] != "\n" { at..end } else { at..at };
+    let report = [Group::with_level(Level::ERROR).element(
+        Snippet::source(text)
+            .path(file)
+            .annotation(AnnotationKind::Primary.span(span)),
+    )];
+    let snippet = Renderer::plain().render(&report);
+    format!("{file}:{line}:{col}: {msg}\n{snippet}")
 }
 
 #[cfg(test)]
@@ -80,5 +94,22 @@ mod tests {
         assert_eq!(line_col(t, 0), (1, 1));
         assert_eq!(line_col(t, 6), (2, 1));
         assert_eq!(line_col(t, 11), (2, 6));
+    }
+
+    #[test]
+    fn columns_count_characters_and_the_caret_follows() {
+        // "ü" is two bytes but one character: the `x` is column 16 (byte 17).
+        let t = "a = 1 # Zürich x\n";
+        let off = t.find('x').unwrap();
+        assert_eq!(line_col(t, off), (1, 16));
+        let m = located("s.toml", t, off, "bad");
+        assert!(m.starts_with("s.toml:1:16: bad"), "{m}");
+        let lines: Vec<&str> = m.lines().collect();
+        let src = lines.iter().find(|l| l.contains("Zürich")).unwrap();
+        let caret = lines.iter().find(|l| l.trim_end().ends_with('^')).unwrap();
+        // The caret sits under the `x`, counted in characters.
+        let x_col = src.chars().position(|c| c == 'x').unwrap();
+        let caret_col = caret.chars().position(|c| c == '^').unwrap();
+        assert_eq!(x_col, caret_col, "\n{m}");
     }
 }

@@ -69,21 +69,32 @@ pub fn column_means(o: &Outcome) -> Vec<f64> {
 
 /// (dam x, upstream depth, downstream depth) of a dam-break scene: the first water block is the
 /// reservoir (a rect), an optional second one the downstream water.
-pub fn dam_of(scene: &Scene) -> (f64, f64, f64) {
-    let (x0, hl) = match (&scene.water[0].region, scene.water[0].depth) {
-        (Region::Rect { max, .. }, Depth::Uniform(d)) => (max.x, d),
-        _ => panic!("dam-break scenes start with a rectangular reservoir of uniform depth"),
+/// A scene of another shape (a polygon, a level, no water) is refused as bad input: the
+/// analytic solutions need exactly this shape.
+pub fn dam_of(scene: &Scene) -> Result<(f64, f64, f64)> {
+    let refuse = |what: &str| {
+        Error::bad(format!(
+            "{}: a dam-break validation case needs water[0] to be a rectangular reservoir of uniform depth (and water[1], if any, of uniform depth); {what}",
+            scene.name
+        ))
     };
-    let hr = scene.water.get(1).map_or(0.0, |w| match w.depth {
-        Depth::Uniform(d) => d,
-        _ => 0.0,
-    });
-    (x0, hl, hr)
+    let first = scene.water.first().ok_or_else(|| refuse("this scene has no water"))?;
+    let (x0, hl) = match (&first.region, first.depth) {
+        (Region::Rect { max, .. }, Depth::Uniform(d)) => (max.x, d),
+        (Region::Rect { .. }, _) => return Err(refuse("its water[0] is given by a level")),
+        _ => return Err(refuse("its water[0] is not a rect")),
+    };
+    let hr = match scene.water.get(1).map(|w| w.depth) {
+        None => 0.0,
+        Some(Depth::Uniform(d)) => d,
+        Some(_) => return Err(refuse("its water[1] is given by a level")),
+    };
+    Ok((x0, hl, hr))
 }
 
 /// Relative L1 error of a dam break against Ritter (dry) or Stoker (wet) at time t.
-pub fn dam_break_l1(scene: &Scene, o: &Outcome, t: f64) -> f64 {
-    let (x0, hl, hr) = dam_of(scene);
+pub fn dam_break_l1(scene: &Scene, o: &Outcome, t: f64) -> Result<f64> {
+    let (x0, hl, hr) = dam_of(scene)?;
     let g = scene.params.gravity as f64;
     let got = column_means(o);
     let st = Stoker::new(x0, hl, hr.max(1e-300), g);
@@ -97,7 +108,7 @@ pub fn dam_break_l1(scene: &Scene, o: &Outcome, t: f64) -> f64 {
             }
         })
         .collect();
-    relative_l1(&got, &exact)
+    Ok(relative_l1(&got, &exact))
 }
 
 /// The furthest x where the strip-averaged depth is above `threshold`.
@@ -206,6 +217,7 @@ pub fn all_cases(
     for k in 0..3 {
         let dx = base.spacing * 2f64.powi(1 - k);
         let s = load(dir, "ritter.toml", &[&format!("particles.spacing={dx}")])?;
+        dam_of(&s)?;
         let o = sim(&s, 6.0)?;
         push(
             case(
@@ -213,13 +225,14 @@ pub fn all_cases(
                 &s,
                 &o,
                 "relative L1 depth at t = 6 s",
-                dam_break_l1(&s, &o, 6.0),
+                dam_break_l1(&s, &o, 6.0)?,
                 0.03,
             ),
             &mut out,
         );
     }
     let s = load(dir, "stoker.toml", &[])?;
+    let (x0, hl, hr) = dam_of(&s)?;
     let o = sim(&s, 6.0)?;
     push(
         case(
@@ -227,12 +240,11 @@ pub fn all_cases(
             &s,
             &o,
             "relative L1 depth at t = 6 s",
-            dam_break_l1(&s, &o, 6.0),
+            dam_break_l1(&s, &o, 6.0)?,
             0.03,
         ),
         &mut out,
     );
-    let (x0, hl, hr) = dam_of(&s);
     let st = Stoker::new(x0, hl, hr, s.params.gravity as f64);
     let shock = front_position(&o, 0.5 * (hr + st.middle_depth()));
     push(
@@ -251,18 +263,24 @@ pub fn all_cases(
         ("thacker_planar", THACKER_PLANAR.period(), true),
     ] {
         let s = load(dir, &format!("{name}.toml"), &[])?;
-        let o = sim(&s, period)?;
-        push(
-            case(
-                name,
-                &s,
-                &o,
-                "relative L1 depth at t = T",
-                thacker_l1(&o, period, planar),
-                0.10,
-            ),
-            &mut out,
-        );
+        // At T the exact state equals the initial one, so a run in which nothing moves would
+        // pass there: T/2, where the water stands furthest from where it started, is checked
+        // with the same limit.
+        for (k, label) in [(0.5, "T/2"), (1.0, "T")] {
+            let o = sim(&s, k * period)?;
+            let metric = format!("relative L1 depth at t = {label}");
+            push(
+                case(
+                    name,
+                    &s,
+                    &o,
+                    &metric,
+                    thacker_l1(&o, k * period, planar),
+                    0.10,
+                ),
+                &mut out,
+            );
+        }
         if !planar {
             // Later periods, reported (the acceptance limit is set at T).
             for k in [2.0, 3.0] {

@@ -17,7 +17,7 @@ fn ritter_error_is_small_and_converges() {
         let dx = base.spacing * 2f64.powi(1 - k);
         let s = scene("ritter.toml", &[&format!("particles.spacing={dx}")]);
         let o = simulate(&s, 6.0).unwrap();
-        let e = dam_break_l1(&s, &o, 6.0);
+        let e = dam_break_l1(&s, &o, 6.0).unwrap();
         eprintln!(
             "ritter spacing {dx}: relative L1 = {e:.5} ({} particles, {:.2} s)",
             o.particles, o.wall_s
@@ -40,8 +40,8 @@ fn ritter_error_is_small_and_converges() {
 fn stoker_error_and_shock_position() {
     let s = scene("stoker.toml", &[]);
     let o = simulate(&s, 6.0).unwrap();
-    let e = dam_break_l1(&s, &o, 6.0);
-    let (x0, hl, hr) = dam_of(&s);
+    let e = dam_break_l1(&s, &o, 6.0).unwrap();
+    let (x0, hl, hr) = dam_of(&s).unwrap();
     let st = Stoker::new(x0, hl, hr, 9.81);
     let shock = front_position(&o, 0.5 * (hr + st.middle_depth()));
     eprintln!(
@@ -93,7 +93,8 @@ fn lake(file: &str, bed: &str) -> f64 {
 fn lake_at_rest_immersed() {
     let balanced = lake("lake_immersed.toml", "balanced");
     let analytic = lake("lake_immersed.toml", "analytic");
-    assert!(balanced <= 1e-4, "balanced: {balanced}");
+    // f64 round-off (measured 1e-13): a bound the CPU's balance must meet, not the GPU's f32 one.
+    assert!(balanced <= 1e-10, "balanced: {balanced}");
     assert!(
         analytic > balanced,
         "the analytic bed term is not balanced: {analytic} vs {balanced}"
@@ -104,7 +105,7 @@ fn lake_at_rest_immersed() {
 fn lake_at_rest_emerged() {
     let balanced = lake("lake_emerged.toml", "balanced");
     let analytic = lake("lake_emerged.toml", "analytic");
-    assert!(balanced <= 1e-3, "balanced: {balanced}");
+    assert!(balanced <= 1e-10, "balanced: {balanced}");
     assert!(
         analytic > balanced,
         "analytic {analytic} vs balanced {balanced}"

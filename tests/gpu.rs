@@ -72,7 +72,6 @@ struct Parity {
     control_l1: f64,
     cpu: FrameStats,
     gpu: FrameStats,
-    control: FrameStats,
 }
 
 fn fixed_step_scene(file: &str) -> Scene {
@@ -134,7 +133,6 @@ fn parity(file: &str, steps: u64) -> Option<Parity> {
         control_l1: rel_l1(&k.depth_field(&grid).unwrap(), &cf),
         cpu: c.stats().unwrap(),
         gpu: g.stats().unwrap(),
-        control: k.stats().unwrap(),
     };
     eprintln!(
         "{file}: t = {:.4} s after {} steps: depth rel L1 gpu {:.3e}, cpu perturbed at f32 resolution {:.3e}",
@@ -215,43 +213,52 @@ fn one_step_from_the_same_state_agrees_on_every_shipped_scene() {
 /// 200 steps: the depth fields agree within 1e-3 relative L1, or, where the scene amplifies
 /// rounding (dry fronts, impacts), within 4 × what one f32-level perturbation of the initial
 /// state does to the CPU run (the GPU rounds at every step, the control once). Particle
-/// counts and the ledger agree exactly; volume, neighbours, density spread and energy within
-/// 1 % (or 4 × the control's difference, or half the depth difference where that is larger).
+/// counts agree exactly; volume, neighbours, density spread and energy each within a fixed
+/// bound of their own (relative), whatever the depth fields do.
 #[test]
 fn shipped_scenes_agree_after_200_steps() {
     if context().is_none() {
         return;
     }
+    // Relative bounds per quantity, each about 3–5 × the worst difference measured on lavapipe
+    // (issue 13's note lists them): one set where the flow is smooth, a wider one for the two
+    // scenes whose dry front (Ritter) or impacts (obstacles) amplify rounding, as the control
+    // run shows. Volume is a sum of the same f32 masses and stays tight everywhere.
+    let bounds = |file: &str| -> [(&str, f64); 4] {
+        if matches!(file, "ritter.toml" | "obstacles.toml") {
+            [
+                ("volume", 1e-6),
+                ("neighbours", 5e-2),
+                ("density spread", 0.25),
+                ("energy", 5e-2),
+            ]
+        } else {
+            [
+                ("volume", 1e-6),
+                ("neighbours", 2e-3),
+                ("density spread", 5e-4),
+                ("energy", 2e-4),
+            ]
+        }
+    };
     for file in SHIPPED {
         let p = parity(file, 200).unwrap();
         let limit = 1e-3f64.max(4.0 * p.control_l1);
         assert!(p.depth_l1 <= limit, "{file}: L1 {} > {limit}", p.depth_l1);
-        let (c, g, k) = (&p.cpu, &p.gpu, &p.control);
+        let (c, g) = (&p.cpu, &p.gpu);
         assert_eq!(g.active, c.active, "{file}");
         assert_eq!(g.removed, c.removed, "{file}");
         assert!(g.ledger_error <= 1e-6 && g.nan_count == 0, "{file}");
-        for (what, a, b, ctl) in [
-            ("volume", g.volume, c.volume, k.volume),
-            (
-                "neighbours",
-                g.neighbours_mean,
-                c.neighbours_mean,
-                k.neighbours_mean,
-            ),
-            (
-                "density spread",
-                g.density_spread,
-                c.density_spread,
-                k.density_spread,
-            ),
-            ("energy", g.energy, c.energy, k.energy),
-        ] {
-            // Where the depth fields themselves differ by more than 1 % (impacts), so may
-            // these sums: half the depth difference is allowed too.
-            let tol = 0.01f64
-                .max(4.0 * ((ctl - b) / b).abs())
-                .max(0.5 * p.depth_l1);
-            close(&format!("{file}: {what}"), a, b, tol, 1e-12);
+        let values = [
+            (g.volume, c.volume),
+            (g.neighbours_mean, c.neighbours_mean),
+            (g.density_spread, c.density_spread),
+            (g.energy, c.energy),
+        ];
+        for ((what, bound), (a, b)) in bounds(file).iter().zip(values) {
+            let rel = (a - b).abs() / b.abs().max(1e-300);
+            eprintln!("{file}: {what}: gpu {a:.6e} cpu {b:.6e} relative difference {rel:.2e} (bound {bound:.0e})");
+            assert!(rel <= *bound, "{file}: {what}: gpu {a} vs cpu {b}: {rel:.2e} > {bound:.0e}");
         }
     }
 }
@@ -274,12 +281,12 @@ fn gpu_dam_breaks_meet_the_acceptance_limits() {
     let Some((s, o)) = on_gpu("ritter.toml", &[], 6.0) else {
         return;
     };
-    let e = dam_break_l1(&s, &o, 6.0);
+    let e = dam_break_l1(&s, &o, 6.0).unwrap();
     eprintln!("gpu ritter: relative L1 {e:.5} ({:.1} s)", o.wall_s);
     assert!(e <= 0.03, "ritter L1 {e}");
     let (s, o) = on_gpu("stoker.toml", &[], 6.0).unwrap();
-    let e = dam_break_l1(&s, &o, 6.0);
-    let (x0, hl, hr) = dam_of(&s);
+    let e = dam_break_l1(&s, &o, 6.0).unwrap();
+    let (x0, hl, hr) = dam_of(&s).unwrap();
     let st = Stoker::new(x0, hl, hr, 9.81);
     let shock = front_position(&o, 0.5 * (hr + st.middle_depth()));
     eprintln!(
@@ -290,26 +297,39 @@ fn gpu_dam_breaks_meet_the_acceptance_limits() {
     assert!((shock - st.shock(6.0)).abs() <= 0.1, "shock at {shock}");
 }
 
+/// Thacker at T/2 (where the exact state is furthest from the initial one, so a run that does
+/// not move fails) and at T.
 #[test]
 fn gpu_thacker_meets_the_acceptance_limits() {
     for (file, period, planar) in [
         ("thacker_radial.toml", THACKER_RADIAL.period(), false),
         ("thacker_planar.toml", THACKER_PLANAR.period(), true),
     ] {
-        let Some((_, o)) = on_gpu(file, &[], period) else {
+        let Some((_, start)) = on_gpu(file, &["time.fields=[]"], 1e-9) else {
             return;
         };
-        let e = thacker_l1(&o, period, planar);
-        eprintln!("gpu {file}: relative L1 at T {e:.5} ({:.1} s)", o.wall_s);
-        assert!(e <= 0.10, "{file}: {e}");
+        let still = thacker_l1(&start, 0.5 * period, planar);
+        for k in [0.5, 1.0] {
+            let (_, o) = on_gpu(file, &[], k * period).unwrap();
+            let e = thacker_l1(&o, k * period, planar);
+            eprintln!(
+                "gpu {file}: relative L1 at {k} T {e:.5} ({:.1} s); the initial state against T/2: {still:.5}",
+                o.wall_s
+            );
+            assert!(e <= 0.10, "{file} at {k} T: {e}");
+            if k == 0.5 {
+                assert!(still > 3.0 * e, "{file}: the motion matters: {still} vs {e}");
+            }
+        }
     }
 }
 
-/// The balanced bed keeps the SWASHES lakes at rest for 100 s in f32 too (the CPU limits:
-/// 1e-4 m/s immersed, 1e-3 m/s emerged).
+/// The balanced bed keeps the SWASHES lakes at rest for 100 s in f32: the residual is f32
+/// round-off of positions on a 25 m domain (measured 5.9e-5 and 2.5e-5 m/s), bounded at 1e-4
+/// m/s; the CPU's own bound, in tests/analytic.rs, is 1e-10.
 #[test]
 fn gpu_lakes_stay_at_rest() {
-    for (file, limit) in [("lake_immersed.toml", 1e-4), ("lake_emerged.toml", 1e-3)] {
+    for (file, limit) in [("lake_immersed.toml", 1e-4), ("lake_emerged.toml", 1e-4)] {
         let Some((_, o)) = on_gpu(file, &[], 100.0) else {
             return;
         };

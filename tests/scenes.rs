@@ -8,6 +8,11 @@ use freshet::cli::BackendChoice;
 use freshet::cpu::CpuBackend;
 use freshet::model::plan::Plan;
 
+/// How far the integral of the depth field may be from the particles' volume (relative): the
+/// kernel's mass beyond closed walls and open edges (measured at most 9.2e-3, on the lakes and
+/// the dam breaks, whose water touches the walls).
+const FIELD_VOLUME_TOLERANCE: f64 = 2e-2;
+
 /// Runs frame by frame and checks the invariants at each frame. Returns mean density spread and
 /// mean p99 speed over frames after the first.
 fn run_checked(file: &str, sets: &[&str], until: Option<f64>, on: BackendChoice) -> (f64, f64) {
@@ -18,6 +23,7 @@ fn run_checked(file: &str, sets: &[&str], until: Option<f64>, on: BackendChoice)
     eprintln!("{file} ({on:?}): running to t = {end} s");
     let every = s.spec.time.output_every;
     let (mut spread, mut p99, mut n) = (0.0, 0.0, 0);
+    let mut worst_field = 0.0f64;
     let mut t = 0.0;
     while t < end - 1e-9 {
         t = (t + every).min(end);
@@ -28,6 +34,19 @@ fn run_checked(file: &str, sets: &[&str], until: Option<f64>, on: BackendChoice)
             st.ledger_error <= 1e-6,
             "{file}: ledger error {} at t = {t}",
             st.ledger_error
+        );
+        // Conservation that can fail: the depth field integrated over the field grid against
+        // the volume the particles carry (Σ m/ρw). The ledger is bookkeeping over the same
+        // masses; this sees kernel mass lost at open edges, walls, obstacles and NoData.
+        let g = s.field_grid;
+        let field = b.depth_field(&g).unwrap();
+        let integral: f64 = field.iter().sum::<f64>() * g.dx * g.dy;
+        let rel = (integral - st.volume).abs() / st.volume.max(1e-300);
+        worst_field = worst_field.max(rel);
+        assert!(
+            rel <= FIELD_VOLUME_TOLERANCE,
+            "{file} ({on:?}): ∫ depth dA = {integral:.6e} m³ but the particles carry {:.6e} m³ ({rel:.2e}) at t = {t}",
+            st.volume
         );
         let snap = b.snapshot().unwrap();
         for (k, p) in snap.pos.iter().enumerate() {
@@ -44,7 +63,7 @@ fn run_checked(file: &str, sets: &[&str], until: Option<f64>, on: BackendChoice)
         n += 1;
     }
     eprintln!(
-        "{file} ({on:?}): {} steps in {:.1} s",
+        "{file} ({on:?}): {} steps in {:.1} s; worst |∫ depth dA − Σ m/ρw| / V = {worst_field:.2e}",
         b.steps(),
         started.elapsed().as_secs_f64()
     );
@@ -123,14 +142,93 @@ fn restraint_lowers_density_spread_and_p99_speed() {
     }
 }
 
+/// The paper's Fig. 9: the dam break reaches the cylinder and the box, flows around them and on
+/// downstream, and no particle is ever inside either (checked every 0.05 s, less time than a
+/// particle at 5 m/s needs to cross a tenth of the cylinder).
 #[test]
 fn obstacles_stop_the_flow_from_passing_through() {
     let s = scene("obstacles.toml", &[]);
-    let b = CpuBackend::new(&s);
     assert!(
-        b.boundary_count() > 100,
+        CpuBackend::new(&s).boundary_count() > 100,
         "cylinder and box are sampled by boundary particles"
     );
+    let (cyl_x, cyl_y, cyl_r) = (15.0, 6.0, 1.5);
+    for on in backends() {
+        let mut b = backend(&s, on);
+        let mut t = 0.0;
+        let mut touched = false;
+        while t < 4.0 - 1e-9 {
+            t += 0.05;
+            b.advance_to(t).unwrap();
+            let snap = b.snapshot().unwrap();
+            for (k, p) in snap.pos.iter().enumerate() {
+                for o in &s.obstacles {
+                    assert!(
+                        !o.contains(*p),
+                        "{on:?}: particle #{} inside an obstacle at t = {t:.2} s",
+                        snap.id[k]
+                    );
+                }
+                let r = ((p.x - cyl_x).powi(2) + (p.y - cyl_y).powi(2)).sqrt();
+                touched |= r < cyl_r + 0.3;
+            }
+        }
+        let snap = b.snapshot().unwrap();
+        let past = snap.pos.iter().filter(|p| p.x > cyl_x + cyl_r + 1.0).count();
+        let beside = snap
+            .pos
+            .iter()
+            .filter(|p| (p.x - cyl_x).abs() < 0.5 && (p.y - cyl_y).abs() > cyl_r)
+            .count();
+        eprintln!("{on:?}: at t = 4 s, {past} particles downstream of the cylinder, {beside} beside it");
+        assert!(touched, "{on:?}: the water reached the cylinder");
+        assert!(beside > 0, "{on:?}: water flows around the cylinder");
+        assert!(past > 100, "{on:?}: and on downstream ({past} particles)");
+    }
+}
+
+/// A checkpoint continues every shipped scene exactly, on each backend: the state saved after
+/// three output frames, loaded into a fresh backend and run on, ends bit for bit where the
+/// uninterrupted run does (inflows too: their pending volume, random stream and the points a
+/// GPU had drawn ahead are part of the state).
+#[test]
+fn every_shipped_scene_resumes_bit_for_bit() {
+    let mut files: Vec<String> = std::fs::read_dir(scenes_dir())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|f| f.ends_with(".toml"))
+        .collect();
+    files.sort();
+    for f in &files {
+        if f == "merewether.toml" && common::data_dir().is_none() {
+            continue;
+        }
+        let s = scene(f, &[]);
+        let every = s.spec.time.output_every;
+        let (t1, t2) = (
+            (3.0 * every).min(s.spec.time.end),
+            (5.0 * every).min(s.spec.time.end),
+        );
+        for on in backends() {
+            let mut a = backend(&s, on);
+            a.advance_to(t1).unwrap();
+            let saved = a.save_state().unwrap();
+            a.advance_to(t2).unwrap();
+            let mut b = backend(&s, on);
+            b.load_state(&saved).unwrap();
+            b.advance_to(t2).unwrap();
+            let (sa, sb) = (a.stats().unwrap(), b.stats().unwrap());
+            eprintln!(
+                "{f} ({on:?}): resumed at {t1} s, compared at {t2} s: {} particles, {} emitted",
+                sa.active, sa.emitted
+            );
+            assert!(
+                a.save_state().unwrap() == b.save_state().unwrap(),
+                "{f} ({on:?}): the resumed state differs from the uninterrupted one"
+            );
+            assert_eq!(sa, sb, "{f} ({on:?}): statistics differ");
+        }
+    }
 }
 
 #[test]

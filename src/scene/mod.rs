@@ -374,26 +374,19 @@ fn resolve_path(base: &Path, raw: &str, ctx: &Ctx, key: &str) -> Result<PathBuf>
     Ok(if p.is_absolute() { p } else { base.join(p) })
 }
 
-/// Files matching a path whose last component may hold one `*`.
-fn glob(p: &Path) -> Vec<PathBuf> {
-    let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
-    let Some((pre, post)) = name.split_once('*') else {
-        return vec![p.to_path_buf()];
-    };
-    let dir = p.parent().unwrap_or(Path::new("."));
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .map(|e| e.path())
-        .filter(|f| {
-            f.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
-                n.starts_with(pre) && n.ends_with(post) && n.len() >= pre.len() + post.len()
-            })
-        })
-        .collect();
+/// Files matching a path whose last component may be a shell pattern (`houses/*.csv`), sorted;
+/// a path without one is itself.
+fn glob(p: &Path) -> std::result::Result<Vec<PathBuf>, String> {
+    let text = p.to_string_lossy();
+    if !text.contains(['*', '?', '[']) {
+        return Ok(vec![p.to_path_buf()]);
+    }
+    let mut v = glob::glob(&text)
+        .map_err(|e| format!("bad file pattern: {e}"))?
+        .collect::<std::result::Result<Vec<_>, _>>()
+        .map_err(|e| format!("cannot list {}: {e}", e.path().display()))?;
     v.sort();
-    v
+    Ok(v)
 }
 
 fn region(r: &RegionSpec, key: &str, base: &Path, origin: DVec2, ctx: &Ctx) -> Result<Region> {
@@ -768,7 +761,7 @@ fn resolve(spec: SceneSpec, name: String, base: &Path, ctx: &Ctx) -> Result<Scen
                 }
                 (None, Some(f)) => {
                     let pat = resolve_path(base, f, ctx, &format!("{key}.files"))?;
-                    let files = glob(&pat);
+                    let files = glob(&pat).map_err(|e| ctx.at(&format!("{key}.files"), e))?;
                     if files.is_empty() || !files[0].exists() {
                         return Err(ctx.at(
                             &format!("{key}.files"),

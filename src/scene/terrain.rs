@@ -587,7 +587,7 @@ pub fn read_npz(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
     Ok(hf)
 }
 
-/// A parsed `.npy` array (little-endian numeric dtypes), as f64.
+/// A parsed `.npy` array of any numeric dtype, as f64 (read by npyz).
 struct Npy {
     shape: Vec<usize>,
     fortran: bool,
@@ -596,73 +596,48 @@ struct Npy {
 
 impl Npy {
     fn parse(b: &[u8]) -> std::result::Result<Npy, String> {
-        if b.len() < 10 || &b[..6] != b"\x93NUMPY" {
-            return Err("not a .npy array (bad magic)".into());
-        }
-        let (hlen, start) = match b[6] {
-            1 => (u16::from_le_bytes([b[8], b[9]]) as usize, 10),
-            2 | 3 if b.len() >= 12 => (u32::from_le_bytes([b[8], b[9], b[10], b[11]]) as usize, 12),
-            v => return Err(format!("unsupported .npy version {v}")),
-        };
-        let header = std::str::from_utf8(b.get(start..start + hlen).ok_or("truncated header")?)
-            .map_err(|_| "header is not text")?;
-        let field = |k: &str| -> std::result::Result<&str, String> {
-            let i = header
-                .find(&format!("'{k}'"))
-                .ok_or(format!("header lacks '{k}'"))?;
-            Ok(header[i + k.len() + 2..].trim_start_matches([':', ' ']))
-        };
-        let descr = field("descr")?;
-        let descr = descr.split('\'').nth(1).ok_or("bad descr")?;
-        let fortran = field("fortran_order")?.starts_with("True");
-        let shape_s = field("shape")?;
-        let shape_s = &shape_s
-            [shape_s.find('(').ok_or("bad shape")? + 1..shape_s.find(')').ok_or("bad shape")?];
-        let shape: Vec<usize> = shape_s
-            .split(',')
-            .map(str::trim)
-            .filter(|s| !s.is_empty())
-            .map(|s| s.parse().map_err(|_| format!("bad shape entry '{s}'")))
-            .collect::<std::result::Result<_, _>>()?;
-        let n: usize = shape.iter().product();
-        let body = &b[start + hlen..];
-        let size = match &descr[1..] {
-            "i2" | "u2" => 2,
-            "i4" | "u4" | "f4" => 4,
-            "i8" | "f8" => 8,
-            "i1" | "u1" => 1,
-            d => return Err(format!("unsupported dtype '{d}'")),
-        };
-        if descr.starts_with('>') {
-            return Err("big-endian arrays are not supported".into());
-        }
-        if body.len() < n * size {
+        use npyz::{DType, TypeChar};
+        let npy = npyz::NpyFile::new(b).map_err(|e| format!("not a readable .npy array: {e}"))?;
+        let shape = npy
+            .shape()
+            .iter()
+            .map(|&n| usize::try_from(n).map_err(|_| format!("dimension {n} is too large")))
+            .collect::<std::result::Result<Vec<_>, _>>()?;
+        let fortran = npy.order() == npyz::Order::Fortran;
+        let DType::Plain(ts) = npy.dtype() else {
             return Err(format!(
-                "truncated: {} bytes for {n} values of {size} bytes",
-                body.len()
+                "dtype {} is not a plain number (structured or array dtypes are not elevations)",
+                npy.dtype().descr()
             ));
-        }
-        let data = body
-            .chunks_exact(size)
-            .take(n)
-            .map(|c| match &descr[1..] {
-                "i2" => i16::from_le_bytes([c[0], c[1]]) as f64,
-                "u2" => u16::from_le_bytes([c[0], c[1]]) as f64,
-                "i4" => i32::from_le_bytes(c.try_into().unwrap()) as f64,
-                "u4" => u32::from_le_bytes(c.try_into().unwrap()) as f64,
-                "f4" => f32::from_le_bytes(c.try_into().unwrap()) as f64,
-                "i8" => i64::from_le_bytes(c.try_into().unwrap()) as f64,
-                "f8" => f64::from_le_bytes(c.try_into().unwrap()),
-                "i1" => c[0] as i8 as f64,
-                _ => c[0] as f64,
-            })
-            .collect();
+        };
+        let bad = |e: std::io::Error| format!("cannot read the values: {e}");
+        let data: Vec<f64> = match (ts.type_char(), ts.size_field()) {
+            (TypeChar::Float, 8) => npy.into_vec::<f64>().map_err(bad)?,
+            (TypeChar::Float, 4) => conv(npy.into_vec::<f32>().map_err(bad)?),
+            (TypeChar::Int, 1) => conv(npy.into_vec::<i8>().map_err(bad)?),
+            (TypeChar::Int, 2) => conv(npy.into_vec::<i16>().map_err(bad)?),
+            (TypeChar::Int, 4) => conv(npy.into_vec::<i32>().map_err(bad)?),
+            (TypeChar::Int, 8) => npy
+                .into_vec::<i64>()
+                .map_err(bad)?
+                .into_iter()
+                .map(|v| v as f64)
+                .collect(),
+            (TypeChar::Uint, 1) => conv(npy.into_vec::<u8>().map_err(bad)?),
+            (TypeChar::Uint, 2) => conv(npy.into_vec::<u16>().map_err(bad)?),
+            (TypeChar::Uint, 4) => conv(npy.into_vec::<u32>().map_err(bad)?),
+            _ => return Err(format!("unsupported dtype '{ts}' (a numeric dtype expected)")),
+        };
         Ok(Npy {
             shape,
             fortran,
             data,
         })
     }
+}
+
+fn conv<T: Into<f64>>(v: Vec<T>) -> Vec<f64> {
+    v.into_iter().map(Into::into).collect()
 }
 
 #[cfg(test)]
@@ -692,6 +667,51 @@ mod tests {
             let v = fbm_noise(k as f64 * 0.37, k as f64 * 0.11, 5.0, 4, 1);
             assert!(v.abs() <= 0.5);
         }
+    }
+
+    /// A `.npy` file with `header` (padded as NumPy does) and `body`.
+    fn npy(header: &str, body: &[u8]) -> Vec<u8> {
+        let mut h = header.to_string();
+        while (10 + h.len() + 1) % 64 != 0 {
+            h.push(' ');
+        }
+        h.push('\n');
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend_from_slice(&(h.len() as u16).to_le_bytes());
+        b.extend_from_slice(h.as_bytes());
+        b.extend_from_slice(body);
+        b
+    }
+
+    #[test]
+    fn npy_reads_numeric_dtypes_and_refuses_malformed_ones_without_panic() {
+        let ok = npy(
+            "{'descr': '<i2', 'fortran_order': False, 'shape': (2, 2), }",
+            &[1, 0, 2, 0, 3, 0, 255, 255],
+        );
+        let a = Npy::parse(&ok).unwrap();
+        assert_eq!(a.shape, vec![2, 2]);
+        assert_eq!(a.data, vec![1.0, 2.0, 3.0, -1.0]);
+        let be = npy(
+            "{'descr': '>f8', 'fortran_order': True, 'shape': (1,), }",
+            &1.5f64.to_be_bytes(),
+        );
+        let a = Npy::parse(&be).unwrap();
+        assert!(a.fortran);
+        assert_eq!(a.data, vec![1.5]);
+        // Each of these once sliced `descr[1..]` or read past the end; now each is an error.
+        for (what, header, body) in [
+            ("empty dtype", "{'descr': '', 'fortran_order': False, 'shape': (1,), }", &[0u8; 8][..]),
+            ("non-ASCII dtype", "{'descr': 'ü', 'fortran_order': False, 'shape': (1,), }", &[0u8; 8][..]),
+            ("string dtype", "{'descr': '<U4', 'fortran_order': False, 'shape': (1,), }", &[0u8; 16][..]),
+            ("truncated body", "{'descr': '<f8', 'fortran_order': False, 'shape': (4,), }", &[0u8; 8][..]),
+            ("bad shape", "{'descr': '<f8', 'fortran_order': False, 'shape': (x,), }", &[0u8; 8][..]),
+        ] {
+            let e = Npy::parse(&npy(header, body));
+            assert!(e.is_err(), "{what}: accepted");
+        }
+        assert!(Npy::parse(b"\x93NUMPY").is_err());
+        assert!(Npy::parse(b"").is_err());
     }
 
     #[test]

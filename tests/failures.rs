@@ -1,0 +1,509 @@
+//! Failures that tell the truth: a device readback that fails, a run directory that becomes
+//! read-only, a disk that fills, and inputs that once panicked. Each ends with the right exit
+//! code, a message that says what happened, and `run.json` saying "failed" with the reason.
+
+mod common;
+use freshet::backend::{Backend, FrameStats, Instability, Snapshot};
+use freshet::error::Result;
+use freshet::run::{run, Control, RunOptions};
+use freshet::scene::GridSpec;
+use glam::DVec2;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn bin() -> &'static str {
+    env!("CARGO_BIN_EXE_freshet")
+}
+
+fn run_json(run: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap()
+}
+
+fn only_run_dir(out: &Path) -> PathBuf {
+    let v: Vec<PathBuf> = std::fs::read_dir(out)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.is_dir() && !p.ends_with("lost+found"))
+        .collect();
+    assert_eq!(v.len(), 1, "{v:?}");
+    v.into_iter().next().unwrap()
+}
+
+fn wait_for(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !f() {
+        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn options(out: &Path) -> RunOptions {
+    RunOptions {
+        out: out.to_path_buf(),
+        checkpoint_frames: 0,
+        checkpoint_minutes: 0.0,
+        ..Default::default()
+    }
+}
+
+/// A failed device readback reaches the caller, `run.json` and the exit code, and nothing is
+/// invented in its place (before, a failed `stats()` became "1 NaN" and a failed download an
+/// empty final checkpoint marked "finished").
+#[test]
+fn a_failed_gpu_readback_fails_the_run_with_its_own_message() {
+    let Some(ctx) = gpu_context() else { return };
+    let scene = common::scene("default.toml", &["time.end=3", "time.output_every=0.5", "time.fields=[]"]);
+    let mut b = freshet::gpu::GpuBackend::with_context(ctx, &scene).unwrap();
+    // Some frames go out, then every readback fails, as on a lost device.
+    b.inject_readback_failure(12);
+    let dir = tempfile::tempdir().unwrap();
+    let e = run(
+        &scene,
+        &mut b,
+        &options(dir.path()),
+        &Control::default(),
+        None,
+        &mut |_| {},
+    )
+    .expect_err("the run must fail");
+    assert_eq!(e.exit_code(), 1);
+    let msg = e.to_string();
+    assert!(msg.contains("injected readback failure"), "{msg}");
+    assert!(!msg.contains("NaN"), "the real reason, not an invented one: {msg}");
+    let run_dir = only_run_dir(dir.path());
+    let meta = run_json(&run_dir);
+    assert_eq!(meta["status"], "failed");
+    assert!(
+        meta["error"]
+            .as_str()
+            .unwrap()
+            .contains("injected readback failure"),
+        "{meta}"
+    );
+    // No checkpoint was written from a failed download, and the frames before it are kept.
+    assert!(freshet::run::checkpoint::list(&run_dir).is_empty());
+    let frames = std::fs::read_to_string(run_dir.join("stats.jsonl")).unwrap();
+    assert!(frames.lines().count() >= 1, "the frames before the failure are kept");
+}
+
+/// A backend whose `save_state` fails (the CPU backend otherwise): the final checkpoint is not
+/// written and the run is not marked finished.
+struct FailingSave(freshet::cpu::CpuBackend);
+
+impl Backend for FailingSave {
+    fn name(&self) -> String {
+        "failing-save".into()
+    }
+    fn time(&self) -> f64 {
+        self.0.time()
+    }
+    fn steps(&self) -> u64 {
+        self.0.steps()
+    }
+    fn advance(&mut self, t: f64, max: u64) -> std::result::Result<bool, Instability> {
+        self.0.advance(t, max)
+    }
+    fn stats(&self) -> Result<FrameStats> {
+        self.0.stats()
+    }
+    fn depth_field(&self, g: &GridSpec) -> Result<Vec<f64>> {
+        self.0.depth_field(g)
+    }
+    fn speed_field(&self, g: &GridSpec) -> Result<Vec<f64>> {
+        self.0.speed_field(g)
+    }
+    fn depth_at(&self, p: &[DVec2]) -> Result<Vec<f64>> {
+        self.0.depth_at(p)
+    }
+    fn snapshot(&self) -> Result<Snapshot> {
+        self.0.snapshot()
+    }
+    fn save_state(&self) -> Result<Vec<u8>> {
+        Err(freshet::error::Error::run("download failed (test)"))
+    }
+    fn load_state(&mut self, b: &[u8]) -> std::result::Result<(), String> {
+        self.0.load_state(b)
+    }
+}
+
+#[test]
+fn a_failed_final_download_is_not_a_finished_run() {
+    let scene = common::scene("default.toml", &["time.end=1", "time.output_every=0.5", "time.fields=[]"]);
+    let mut b = FailingSave(freshet::cpu::CpuBackend::new(&scene));
+    let dir = tempfile::tempdir().unwrap();
+    let e = run(
+        &scene,
+        &mut b,
+        &options(dir.path()),
+        &Control::default(),
+        None,
+        &mut |_| {},
+    )
+    .expect_err("the run must fail");
+    assert_eq!(e.exit_code(), 1);
+    assert!(e.to_string().contains("download failed (test)"), "{e}");
+    let run_dir = only_run_dir(dir.path());
+    let meta = run_json(&run_dir);
+    assert_eq!(meta["status"], "failed", "{meta}");
+    assert!(freshet::run::checkpoint::list(&run_dir).is_empty());
+    // The outputs that do not need the state are complete.
+    assert!(run_dir.join("max_depth.asc").is_file() || !scene.spec.output.max_depth);
+}
+
+/// Under CI an adapter must exist (lavapipe); elsewhere the GPU test is skipped without one.
+fn gpu_context() -> Option<freshet::gpu::GpuContext> {
+    match freshet::gpu::GpuContext::new().unwrap() {
+        Some(c) => Some(c),
+        None => {
+            assert!(std::env::var_os("CI").is_none(), "CI: no GPU adapter");
+            eprintln!("no GPU adapter: skipped");
+            None
+        }
+    }
+}
+
+fn is_root() -> bool {
+    // SAFETY-free: the effective uid from /proc, without libc.
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("Uid:"))
+                .and_then(|l| l.split_whitespace().nth(2).map(|u| u == "0"))
+        })
+        .unwrap_or(false)
+}
+
+/// A headless run of the default scene into `out`, long enough to interrupt. As root (CI) it
+/// runs as `nobody`, for whom directory permissions hold.
+fn headless(out: &Path, as_nobody: bool) -> Child {
+    let args = [
+        "run",
+        "--headless",
+        "--backend",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "time.end=60",
+        "--set",
+        "time.output_every=0.25",
+    ];
+    let mut cmd = if as_nobody {
+        let mut c = Command::new("setpriv");
+        c.args(["--reuid=65534", "--regid=65534", "--clear-groups", bin()]);
+        c
+    } else {
+        Command::new(bin())
+    };
+    cmd.args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn frames(run: &Path) -> usize {
+    std::fs::read_to_string(run.join("stats.jsonl"))
+        .map(|s| s.lines().count())
+        .unwrap_or(0)
+}
+
+fn first_run_dir(out: &Path) -> Option<PathBuf> {
+    std::fs::read_dir(out)
+        .ok()?
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.join("run.json").is_file())
+}
+
+/// The run directory made read-only mid-run: the run stops with exit 1, says which file it
+/// could not write, and `run.json` (rewritten in place, which needs no new directory entry)
+/// says "failed" with that reason; `watch` reports it and exits.
+#[test]
+fn a_run_directory_made_read_only_mid_run_fails_the_run_and_says_so() {
+    use std::os::unix::fs::PermissionsExt;
+    let root = is_root();
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o777)).unwrap();
+    let out = dir.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::set_permissions(&out, std::fs::Permissions::from_mode(0o777)).unwrap();
+    let child = headless(&out, root);
+    let mut run = None;
+    wait_for("three frames", Duration::from_secs(60), || {
+        run = first_run_dir(&out);
+        run.as_ref().is_some_and(|r| frames(r) >= 3)
+    });
+    let run = run.unwrap();
+    std::fs::set_permissions(&run, std::fs::Permissions::from_mode(0o555)).unwrap();
+    let o = child.wait_with_output().unwrap();
+    std::fs::set_permissions(&run, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
+    assert!(err.contains("cannot write"), "{err}");
+    let meta = run_json(&run);
+    assert_eq!(meta["status"], "failed", "{meta}");
+    assert!(
+        meta["error"].as_str().unwrap().contains("Permission denied"),
+        "{meta}"
+    );
+    let w = Command::new(bin())
+        .args(["watch", run.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&w.stdout);
+    assert!(text.contains("failed"), "watch says how the run ended: {text}");
+}
+
+/// A disk that fills mid-run (a 3 MiB tmpfs, then filled to the last byte): exit 1, "No space
+/// left on device", and `run.json` says so.
+#[test]
+fn a_full_disk_mid_run_fails_the_run_and_says_so() {
+    if !is_root() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI runs as root and must mount the tmpfs"
+        );
+        eprintln!("not root: cannot mount a tmpfs; skipped");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let mnt = dir.path().join("small");
+    std::fs::create_dir(&mnt).unwrap();
+    let ok = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=3m", "tmpfs", mnt.to_str().unwrap()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "mount a tmpfs");
+    struct Unmount(PathBuf);
+    impl Drop for Unmount {
+        fn drop(&mut self) {
+            let _ = Command::new("umount").arg(&self.0).status();
+        }
+    }
+    let _guard = Unmount(mnt.clone());
+    let child = headless(&mnt, false);
+    let mut run = None;
+    wait_for("three frames", Duration::from_secs(60), || {
+        run = first_run_dir(&mnt);
+        run.as_ref().is_some_and(|r| frames(r) >= 3)
+    });
+    let run = run.unwrap();
+    // Fill what is left.
+    let _ = Command::new("dd")
+        .args([
+            "if=/dev/zero",
+            &format!("of={}", mnt.join("filler").display()),
+            "bs=64k",
+        ])
+        .stderr(Stdio::null())
+        .status();
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
+    assert!(err.contains("No space left on device"), "{err}");
+    let meta = run_json(&run);
+    assert_eq!(meta["status"], "failed", "{meta}");
+    assert!(
+        meta["error"]
+            .as_str()
+            .unwrap()
+            .contains("No space left on device"),
+        "{meta}"
+    );
+}
+
+/// `watch` on a run whose process died without a final status (SIGKILL) says so and exits,
+/// instead of waiting for ever.
+#[test]
+fn watch_reports_a_run_whose_process_died() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let mut child = headless(&out, false);
+    let mut run = None;
+    wait_for("two frames", Duration::from_secs(60), || {
+        run = first_run_dir(&out);
+        run.as_ref().is_some_and(|r| frames(r) >= 2)
+    });
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let run = run.unwrap();
+    assert_eq!(run_json(&run)["status"], "running");
+    let w = Command::new(bin())
+        .args(["watch", run.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&w.stdout);
+    assert!(
+        text.contains("ended without recording a final status"),
+        "{text}"
+    );
+}
+
+fn freshet_in(dir: &Path, args: &[&str]) -> std::process::Output {
+    Command::new(bin())
+        .args(args)
+        .current_dir(dir)
+        .env("FRESHET_DATA", dir)
+        .output()
+        .unwrap()
+}
+
+/// `freshet validate --scenes DIR` with a dam-break scene whose water is a polygon, or a level:
+/// exit 2 naming the scene and what it needs (it panicked).
+#[test]
+fn validate_refuses_dam_breaks_of_another_shape() {
+    let ritter = std::fs::read_to_string(common::scenes_dir().join("ritter.toml")).unwrap();
+    let rect = ritter
+        .lines()
+        .find(|l| l.trim_start().starts_with("region") && l.contains("rect"))
+        .expect("ritter.toml's reservoir is a rect")
+        .to_string();
+    for (what, replacement) in [
+        (
+            "a polygon",
+            "region = { polygon = [[0.0, 0.0], [5.0, 0.0], [5.0, 0.1], [0.0, 0.1]] }".to_string(),
+        ),
+        ("a level", format!("{rect}\nlevel = 0.005")),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        for f in std::fs::read_dir(common::scenes_dir()).unwrap().flatten() {
+            std::fs::copy(f.path(), dir.path().join(f.file_name())).unwrap();
+        }
+        let mut text = ritter.replacen(&rect, &replacement, 1);
+        if what == "a level" {
+            // The level replaces the depth.
+            text = text
+                .lines()
+                .filter(|l| !l.trim_start().starts_with("depth"))
+                .collect::<Vec<_>>()
+                .join("\n");
+        }
+        std::fs::write(dir.path().join("ritter.toml"), text).unwrap();
+        let o = freshet_in(
+            dir.path(),
+            &["validate", "--scenes", ".", "--out", "v", "--backend", "cpu"],
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{what}: {err}");
+        assert!(
+            err.contains("rectangular reservoir of uniform depth"),
+            "{what}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{what}: {err}");
+    }
+}
+
+/// A `.npz` DEM whose array has an empty, or a non-ASCII, dtype string: exit 2 naming the file
+/// and the array (the reader sliced `descr[1..]` and panicked).
+#[test]
+fn npz_with_a_bad_dtype_is_bad_input() {
+    use std::io::Write;
+    for descr in ["", "ü", "<U4"] {
+        let dir = tempfile::tempdir().unwrap();
+        let npz = dir.path().join("dem.npz");
+        let mut zip = zip::ZipWriter::new(std::fs::File::create(&npz).unwrap());
+        let header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': (2, 2), }}");
+        let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+        let mut h = header.into_bytes();
+        while (10 + h.len() + 1) % 64 != 0 {
+            h.push(b' ');
+        }
+        h.push(b'\n');
+        npy.extend_from_slice(&(h.len() as u16).to_le_bytes());
+        npy.extend_from_slice(&h);
+        npy.extend_from_slice(&[0u8; 64]);
+        zip.start_file("elevation.npy", zip::write::SimpleFileOptions::default())
+            .unwrap();
+        zip.write_all(&npy).unwrap();
+        zip.finish().unwrap();
+        std::fs::write(
+            dir.path().join("s.toml"),
+            "[terrain]\nkind = \"file\"\npath = \"dem.npz\"\n[particles]\nspacing = 1.0\n",
+        )
+        .unwrap();
+        let o = freshet_in(dir.path(), &["check", "s.toml"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "descr '{descr}': {err}");
+        assert!(
+            err.contains("dem.npz") && err.contains("elevation"),
+            "descr '{descr}': {err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
+
+/// Lengths read from a damaged checkpoint are checked before use: `--resume` on a run whose
+/// checkpoint claims a header or a section of 2⁶⁴ − 1 bytes is refused (exit 2), never a
+/// panic or an allocation of that size.
+#[test]
+fn resume_from_a_checkpoint_with_impossible_lengths_is_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    let o = Command::new(bin())
+        .args([
+            "run",
+            "--headless",
+            "--backend",
+            "cpu",
+            "--out",
+            out.to_str().unwrap(),
+            "--until",
+            "1",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let run = only_run_dir(&out);
+    let ckpt = freshet::run::checkpoint::list(&run).pop().unwrap();
+    let good = std::fs::read(&ckpt).unwrap();
+    // Mark the run resumable again, then damage its checkpoint two ways.
+    let meta = std::fs::read_to_string(run.join("run.json"))
+        .unwrap()
+        .replace("\"finished\"", "\"stopped\"");
+    std::fs::write(run.join("run.json"), meta).unwrap();
+    let header_len = u64::from_le_bytes(good[8..16].try_into().unwrap()) as usize;
+    let mut header: serde_json::Value = serde_json::from_slice(&good[16..16 + header_len]).unwrap();
+    header["sections"][0][1] = serde_json::json!(u64::MAX);
+    let header = serde_json::to_vec(&header).unwrap();
+    let mut damaged_section = good[..8].to_vec();
+    damaged_section.extend_from_slice(&(header.len() as u64).to_le_bytes());
+    damaged_section.extend_from_slice(&header);
+    damaged_section.extend_from_slice(&good[16 + header_len..]);
+    let mut damaged_header = good.clone();
+    damaged_header[8..16].copy_from_slice(&u64::MAX.to_le_bytes());
+    for (what, bytes) in [
+        ("header length", damaged_header),
+        ("section length", damaged_section),
+    ] {
+        std::fs::write(&ckpt, &bytes).unwrap();
+        let o = Command::new(bin())
+            .args(["run", "--resume", run.to_str().unwrap(), "--headless"])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{what}: {err}");
+        assert!(err.contains(ckpt.to_str().unwrap()), "{what}: {err}");
+        assert!(!err.contains("panicked"), "{what}: {err}");
+    }
+}
+
+/// `depth.bin` with a size that overflows: refused, never a panic.
+#[test]
+fn a_depth_map_with_overflowing_dimensions_is_refused() {
+    use freshet::run::mapfile::MapLayers;
+    let mut b = b"FRDEPTH1".to_vec();
+    b.extend_from_slice(&u32::MAX.to_le_bytes());
+    b.extend_from_slice(&u32::MAX.to_le_bytes());
+    b.extend_from_slice(&[0u8; 16]);
+    assert!(MapLayers::from_bytes(&b).is_none());
+    let mut b2 = b"FRDEPTH1".to_vec();
+    b2.extend_from_slice(&(1u32 << 31).to_le_bytes());
+    b2.extend_from_slice(&(1u32 << 31).to_le_bytes());
+    b2.extend_from_slice(&[0u8; 16]);
+    assert!(MapLayers::from_bytes(&b2).is_none());
+}
