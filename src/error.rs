@@ -74,7 +74,11 @@ pub fn located(file: &str, text: &str, offset: usize, msg: &str) -> String {
     }
     let end = text[at..].chars().next().map_or(at, |c| at + c.len_utf8());
     // Point at one character; at a line's end, at the end itself.
-    let span = if end > at && &text[at..end] != "\n" { at..end } else { at..at };
+    let span = if end > at && &text[at..end] != "\n" {
+        at..end
+    } else {
+        at..at
+    };
     let report = [Group::with_level(Level::ERROR).element(
         Snippet::source(text)
             .path(file)

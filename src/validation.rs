@@ -78,7 +78,10 @@ pub fn dam_of(scene: &Scene) -> Result<(f64, f64, f64)> {
             scene.name
         ))
     };
-    let first = scene.water.first().ok_or_else(|| refuse("this scene has no water"))?;
+    let first = scene
+        .water
+        .first()
+        .ok_or_else(|| refuse("this scene has no water"))?;
     let (x0, hl) = match (&first.region, first.depth) {
         (Region::Rect { max, .. }, Depth::Uniform(d)) => (max.x, d),
         (Region::Rect { .. }, _) => return Err(refuse("its water[0] is given by a level")),

@@ -132,7 +132,19 @@ fn bad_inputs_are_refused_with_located_messages() {
         Case { name: "--until negative", scene: GOOD.into(), extra: vec!["--until=-1"], expect: vec!["--until -1"] },
         Case { name: "data: without FRESHET_DATA", scene: GOOD.replace("kind = \"flat\"\nsize = [2.0, 1.0]\ncell = 0.05", "kind = \"file\"\npath = \"data:terrain/zh_dem_25.tif\""), extra: vec![], expect: vec!["bad.toml:3:8", "FRESHET_DATA"] },
     ];
-    assert!(cases.len() >= 12);
+    // "Located": each case expects the place of the error: file:line:col, the file, the
+    // flag, or the key.
+    for c in &cases {
+        assert!(
+            c.expect.iter().any(|e| e.contains(".toml:")
+                || e.contains(".asc")
+                || e.contains(".csv")
+                || e.starts_with("--")
+                || (e.contains('.') && !e.contains(' '))),
+            "{}: the expectation names no place",
+            c.name
+        );
+    }
     for c in &cases {
         assert_refused(c);
     }

@@ -164,7 +164,9 @@ fn finished_runs_stay_on_screen_marked() {
 }
 
 /// Bytes a redraw sends over the wire at 200×60 and the CPU time it takes, with the map changing
-/// every frame (the worst case). Prints the figures; asserts only that something is drawn.
+/// every frame (the worst case). Prints the figures (no timing is asserted: machines are shared)
+/// and asserts what keeps a dashboard usable over SSH: a redraw sends only what changed, so a
+/// frame with nothing new sends almost nothing and a changing one less than a full screen.
 #[test]
 fn dashboard_cost_at_200x60() {
     use ratatui::backend::CrosstermBackend;
@@ -212,13 +214,27 @@ fn dashboard_cost_at_200x60() {
             term.draw(|f| draw(f, &app, &opts)).unwrap();
         }
         let per = start.elapsed().as_secs_f64() / n as f64;
-        let bytes = (*counter.0.lock().unwrap() - first) as f64 / n as f64;
+        let total = *counter.0.lock().unwrap();
+        let bytes = (total - first) as f64 / n as f64;
+        term.draw(|f| draw(f, &app, &opts)).unwrap();
+        let unchanged = *counter.0.lock().unwrap() - total;
         eprintln!(
             "dashboard 200x60 colour={colour}: first frame {first} B; then {bytes:.0} B and {:.3} ms per redraw → at 10 Hz {:.1} kB/s and {:.2} % of one core",
             per * 1e3,
             bytes * 10.0 / 1e3,
             per * 10.0 * 100.0
         );
-        assert!(first > 0 && bytes > 0.0);
+        assert!(
+            first > 200 * 60 / 2,
+            "the first frame draws the screen ({first} B)"
+        );
+        assert!(
+            (unchanged as f64) < 0.01 * first as f64,
+            "a redraw with nothing new sent {unchanged} B (a full frame is {first} B)"
+        );
+        assert!(
+            bytes < 0.8 * first as f64,
+            "a changing frame sends {bytes:.0} B, nearly a full redraw ({first} B)"
+        );
     }
 }

@@ -54,7 +54,10 @@ fn options(out: &Path) -> RunOptions {
 #[test]
 fn a_failed_gpu_readback_fails_the_run_with_its_own_message() {
     let Some(ctx) = gpu_context() else { return };
-    let scene = common::scene("default.toml", &["time.end=3", "time.output_every=0.5", "time.fields=[]"]);
+    let scene = common::scene(
+        "default.toml",
+        &["time.end=3", "time.output_every=0.5", "time.fields=[]"],
+    );
     let mut b = freshet::gpu::GpuBackend::with_context(ctx, &scene).unwrap();
     // Some frames go out, then every readback fails, as on a lost device.
     b.inject_readback_failure(12);
@@ -71,7 +74,10 @@ fn a_failed_gpu_readback_fails_the_run_with_its_own_message() {
     assert_eq!(e.exit_code(), 1);
     let msg = e.to_string();
     assert!(msg.contains("injected readback failure"), "{msg}");
-    assert!(!msg.contains("NaN"), "the real reason, not an invented one: {msg}");
+    assert!(
+        !msg.contains("NaN"),
+        "the real reason, not an invented one: {msg}"
+    );
     let run_dir = only_run_dir(dir.path());
     let meta = run_json(&run_dir);
     assert_eq!(meta["status"], "failed");
@@ -85,7 +91,10 @@ fn a_failed_gpu_readback_fails_the_run_with_its_own_message() {
     // No checkpoint was written from a failed download, and the frames before it are kept.
     assert!(freshet::run::checkpoint::list(&run_dir).is_empty());
     let frames = std::fs::read_to_string(run_dir.join("stats.jsonl")).unwrap();
-    assert!(frames.lines().count() >= 1, "the frames before the failure are kept");
+    assert!(
+        frames.lines().count() >= 1,
+        "the frames before the failure are kept"
+    );
 }
 
 /// A backend whose `save_state` fails (the CPU backend otherwise): the final checkpoint is not
@@ -130,7 +139,10 @@ impl Backend for FailingSave {
 
 #[test]
 fn a_failed_final_download_is_not_a_finished_run() {
-    let scene = common::scene("default.toml", &["time.end=1", "time.output_every=0.5", "time.fields=[]"]);
+    let scene = common::scene(
+        "default.toml",
+        &["time.end=1", "time.output_every=0.5", "time.fields=[]"],
+    );
     let mut b = FailingSave(freshet::cpu::CpuBackend::new(&scene));
     let dir = tempfile::tempdir().unwrap();
     let e = run(
@@ -247,7 +259,10 @@ fn a_run_directory_made_read_only_mid_run_fails_the_run_and_says_so() {
     let meta = run_json(&run);
     assert_eq!(meta["status"], "failed", "{meta}");
     assert!(
-        meta["error"].as_str().unwrap().contains("Permission denied"),
+        meta["error"]
+            .as_str()
+            .unwrap()
+            .contains("Permission denied"),
         "{meta}"
     );
     let w = Command::new(bin())
@@ -255,7 +270,10 @@ fn a_run_directory_made_read_only_mid_run_fails_the_run_and_says_so() {
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&w.stdout);
-    assert!(text.contains("failed"), "watch says how the run ended: {text}");
+    assert!(
+        text.contains("failed"),
+        "watch says how the run ended: {text}"
+    );
 }
 
 /// A disk that fills mid-run (a 3 MiB tmpfs, then filled to the last byte): exit 1, "No space
@@ -274,7 +292,14 @@ fn a_full_disk_mid_run_fails_the_run_and_says_so() {
     let mnt = dir.path().join("small");
     std::fs::create_dir(&mnt).unwrap();
     let ok = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=3m", "tmpfs", mnt.to_str().unwrap()])
+        .args([
+            "-t",
+            "tmpfs",
+            "-o",
+            "size=3m",
+            "tmpfs",
+            mnt.to_str().unwrap(),
+        ])
         .status()
         .unwrap()
         .success();
@@ -386,7 +411,15 @@ fn validate_refuses_dam_breaks_of_another_shape() {
         std::fs::write(dir.path().join("ritter.toml"), text).unwrap();
         let o = freshet_in(
             dir.path(),
-            &["validate", "--scenes", ".", "--out", "v", "--backend", "cpu"],
+            &[
+                "validate",
+                "--scenes",
+                ".",
+                "--out",
+                "v",
+                "--backend",
+                "cpu",
+            ],
         );
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{what}: {err}");

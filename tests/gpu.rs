@@ -258,7 +258,10 @@ fn shipped_scenes_agree_after_200_steps() {
         for ((what, bound), (a, b)) in bounds(file).iter().zip(values) {
             let rel = (a - b).abs() / b.abs().max(1e-300);
             eprintln!("{file}: {what}: gpu {a:.6e} cpu {b:.6e} relative difference {rel:.2e} (bound {bound:.0e})");
-            assert!(rel <= *bound, "{file}: {what}: gpu {a} vs cpu {b}: {rel:.2e} > {bound:.0e}");
+            assert!(
+                rel <= *bound,
+                "{file}: {what}: gpu {a} vs cpu {b}: {rel:.2e} > {bound:.0e}"
+            );
         }
     }
 }
@@ -318,7 +321,10 @@ fn gpu_thacker_meets_the_acceptance_limits() {
             );
             assert!(e <= 0.10, "{file} at {k} T: {e}");
             if k == 0.5 {
-                assert!(still > 3.0 * e, "{file}: the motion matters: {still} vs {e}");
+                assert!(
+                    still > 3.0 * e,
+                    "{file}: the motion matters: {still} vs {e}"
+                );
             }
         }
     }

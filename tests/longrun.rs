@@ -45,15 +45,15 @@ fn headless(out: &Path, extra: &[&str]) -> Child {
 }
 
 fn headless_on(backend: &str, out: &Path, extra: &[&str]) -> Child {
-    let mut args = vec![
-        "run",
-        "--headless",
-        "--backend",
-        backend,
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    args.extend(LONG);
+    let mut args = vec!["--backend", backend, "--out", out.to_str().unwrap()];
+    args.extend(extra);
+    spawn_run(&LONG, &args)
+}
+
+/// `freshet run --headless` with the scene arguments, then `extra`.
+fn spawn_run(scene: &[&str], extra: &[&str]) -> Child {
+    let mut args = vec!["run", "--headless"];
+    args.extend(scene);
     args.extend(extra);
     Command::new(bin())
         .args(&args)
@@ -113,7 +113,7 @@ fn stats_without_wall(run: &Path) -> Vec<serde_json::Value> {
 
 #[test]
 fn sigkill_then_resume_is_bit_identical() {
-    sigkill_then_resume_on("cpu");
+    sigkill_then_resume_on("cpu", &LONG, "fields/depth_30.asc");
 }
 
 /// The same on the GPU backend: cells ordered by particle id make its runs reproducible.
@@ -124,11 +124,42 @@ fn sigkill_then_resume_is_bit_identical_on_the_gpu() {
         eprintln!("skipping: no GPU adapter");
         return;
     }
-    sigkill_then_resume_on("gpu");
+    sigkill_then_resume_on("gpu", &LONG, "fields/depth_30.asc");
 }
 
-fn sigkill_then_resume_on(backend: &str) {
-    let headless = |out: &Path, extra: &[&str]| headless_on(backend, out, extra);
+/// With inflows, on both backends: the Merewether flood's first 60 s (its inflow, open edges
+/// and houses), killed and resumed. The emission state (pending volume, random stream, the
+/// points a GPU drew ahead) is in the checkpoint, so the resumed run is bit-identical.
+#[test]
+fn sigkill_then_resume_with_inflows_is_bit_identical_on_both_backends() {
+    let Some(_) = common::data_dir() else { return };
+    let scene = common::scenes_dir().join("merewether.toml");
+    let args = [
+        scene.to_str().unwrap(),
+        "--set",
+        "time.end=60",
+        "--set",
+        "time.output_every=2",
+        "--set",
+        "time.fields=[60.0]",
+    ];
+    let mut backends = vec!["cpu"];
+    if freshet::gpu::GpuContext::new().unwrap().is_some() {
+        backends.push("gpu");
+    } else {
+        assert!(std::env::var_os("CI").is_none(), "CI needs a GPU adapter");
+    }
+    for b in backends {
+        sigkill_then_resume_on(b, &args, "fields/depth_60.asc");
+    }
+}
+
+fn sigkill_then_resume_on(backend: &str, scene: &[&str], field: &str) {
+    let headless = |out: &Path, extra: &[&str]| {
+        let mut args = vec!["--backend", backend, "--out", out.to_str().unwrap()];
+        args.extend(extra);
+        spawn_run(scene, &args)
+    };
     let dir = tempfile::tempdir().unwrap();
     // The uninterrupted run.
     let a = dir.path().join("a");
@@ -167,14 +198,18 @@ fn sigkill_then_resume_on(backend: &str) {
         final_state(&run_a) == final_state(&run_b),
         "final solver states differ"
     );
-    for f in ["fields/depth_30.asc", "max_depth.asc"] {
+    for f in [field, "max_depth.asc"] {
         assert_eq!(
             std::fs::read(run_a.join(f)).unwrap(),
             std::fs::read(run_b.join(f)).unwrap(),
             "{f} differs"
         );
     }
-    assert_eq!(stats_without_wall(&run_a), stats_without_wall(&run_b));
+    let (sa, sb) = (stats_without_wall(&run_a), stats_without_wall(&run_b));
+    assert_eq!(sa.len(), sb.len(), "{backend}: frame counts");
+    for (k, (x, y)) in sa.iter().zip(&sb).enumerate() {
+        assert_eq!(x, y, "{backend}: frame {k} differs");
+    }
     // A finished run cannot be resumed again.
     let o = Command::new(bin())
         .args(["run", "--resume", run_b.to_str().unwrap()])
@@ -324,10 +359,14 @@ fn dashboard_under_tmux_pauses_and_quits_cleanly() {
         wait_for("PAUSED", Duration::from_secs(10), || {
             capture(&session).contains("[PAUSED]")
         });
-        let step = |s: &str| {
+        // The step counter on screen; a dashboard that no longer shows one fails here, not
+        // later as two equal `None`s.
+        let step = |s: &str| -> u64 {
             s.lines()
                 .find_map(|l| l.split("step ").nth(1))
-                .and_then(|r| r.split_whitespace().next().map(str::to_string))
+                .and_then(|r| r.split_whitespace().next())
+                .and_then(|n| n.trim_end_matches(',').parse().ok())
+                .unwrap_or_else(|| panic!("no 'step N' on the dashboard:\n{s}"))
         };
         let before = step(&capture(&session));
         std::thread::sleep(Duration::from_millis(800));

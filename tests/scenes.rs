@@ -174,13 +174,19 @@ fn obstacles_stop_the_flow_from_passing_through() {
             }
         }
         let snap = b.snapshot().unwrap();
-        let past = snap.pos.iter().filter(|p| p.x > cyl_x + cyl_r + 1.0).count();
+        let past = snap
+            .pos
+            .iter()
+            .filter(|p| p.x > cyl_x + cyl_r + 1.0)
+            .count();
         let beside = snap
             .pos
             .iter()
             .filter(|p| (p.x - cyl_x).abs() < 0.5 && (p.y - cyl_y).abs() > cyl_r)
             .count();
-        eprintln!("{on:?}: at t = 4 s, {past} particles downstream of the cylinder, {beside} beside it");
+        eprintln!(
+            "{on:?}: at t = 4 s, {past} particles downstream of the cylinder, {beside} beside it"
+        );
         assert!(touched, "{on:?}: the water reached the cylinder");
         assert!(beside > 0, "{on:?}: water flows around the cylinder");
         assert!(past > 100, "{on:?}: and on downstream ({past} particles)");

@@ -83,18 +83,19 @@ pub struct GpuBackend {
     inflow_vp: Vec<f64>,
     /// Most particles one step can emit.
     emission_per_step: u32,
-    /// Emission counters restart at every upload; these are the totals before it.
-    emitted_base: u64,
-    vol_in_base: f64,
+    /// The device's emission and removal counters restart at every upload; these are their
+    /// values at the last batch, so the clock adds only each batch's increment (the same sums
+    /// in the same order whether or not the run was resumed in between, so a resumed ledger is
+    /// bit-identical too).
+    emitted_seen: Vec<u32>,
+    removed_seen: u32,
+    removed_units_seen: u64,
     /// Which buffer set holds the current state.
     parity: usize,
     /// Live particles after the last batch (an upper bound while a batch runs).
     n_alive: u32,
     n_sheet: u32,
     clock: Clock,
-    /// Removal counters restart at every upload; these are the totals before it.
-    removed_base: u64,
-    vol_out_base: f64,
     batch_max: u32,
     readbacks: AtomicU64,
     /// Of those, the ones made while stepping: the end of each batch, and the download and
@@ -325,7 +326,8 @@ impl GpuBackend {
         };
         let mut clock = host.clock();
         // The ledger starts from the masses the device holds (f32).
-        clock.vol_initial = parts.mass.iter().map(|&m| m as f32 as f64).sum::<f64>() / rw;
+        // (+ 0.0: an empty sum is −0.0, which would read oddly in run.json.)
+        clock.vol_initial = parts.mass.iter().map(|&m| m as f32 as f64).sum::<f64>() / rw + 0.0;
         let mut b = GpuBackend {
             ctx,
             layouts,
@@ -344,14 +346,13 @@ impl GpuBackend {
             emit_layout,
             inflow_vp,
             emission_per_step,
-            emitted_base: 0,
-            vol_in_base: 0.0,
+            emitted_seen: vec![0; scene.inflows.len()],
+            removed_seen: 0,
+            removed_units_seen: 0,
             parity: 0,
             n_alive: 0,
             n_sheet: 0,
             clock,
-            removed_base: 0,
-            vol_out_base: 0.0,
             batch_max,
             readbacks: AtomicU64::new(0),
             batch_readbacks: AtomicU64::new(0),
@@ -607,10 +608,9 @@ impl GpuBackend {
         self.parity = 1;
         self.n_alive = c.batch.n_alive;
         self.n_sheet = c.batch.n_sheet;
-        self.removed_base = self.clock.removed;
-        self.vol_out_base = self.clock.vol_out;
-        self.emitted_base = self.clock.emitted;
-        self.vol_in_base = self.clock.vol_in;
+        self.emitted_seen.fill(0);
+        self.removed_seen = 0;
+        self.removed_units_seen = 0;
         Ok(())
     }
 
@@ -661,20 +661,18 @@ impl GpuBackend {
     /// Takes the emission records read back after a batch: consumed points leave the queues;
     /// pending volume, counts and the ledger's inflow follow the device.
     fn take_emission(&mut self, records: &[u32]) {
-        let mut emitted = 0u64;
-        let mut vol_in = 0.0;
         let mut pending = Vec::new();
         for (f, q) in self.queues.iter_mut().enumerate() {
             let r = &records[emit::RECORD * f..emit::RECORD * (f + 1)];
             let taken = ((r[10] - self.taken[f]) as usize).min(q.len());
             q.drain(..taken);
             self.taken[f] = r[10];
-            emitted += r[11] as u64;
-            vol_in += r[11] as f64 * self.inflow_vp[f];
+            let new = r[11] - self.emitted_seen[f];
+            self.emitted_seen[f] = r[11];
+            self.clock.emitted += new as u64;
+            self.clock.vol_in += new as f64 * self.inflow_vp[f];
             pending.push(f32::from_bits(r[0]) as f64);
         }
-        self.clock.emitted = self.emitted_base + emitted;
-        self.clock.vol_in = self.vol_in_base + vol_in;
         self.host
             .get_mut()
             .expect("host lock")
@@ -797,10 +795,13 @@ impl GpuBackend {
         }
         self.n_alive = c.batch.n_alive;
         self.n_sheet = c.batch.n_sheet;
-        self.clock.removed = self.removed_base + c.removed as u64;
+        self.clock.removed += (c.removed - self.removed_seen) as u64;
+        self.removed_seen = c.removed;
         let units = ((c.removed_hi as u64) << 32) | c.removed_lo as u64;
-        self.clock.vol_out = self.vol_out_base
-            + units as f64 * self.params.mass_unit as f64 / self.params.sim.water_density as f64;
+        self.clock.vol_out += (units - self.removed_units_seen) as f64
+            * self.params.mass_unit as f64
+            / self.params.sim.water_density as f64;
+        self.removed_units_seen = units;
         if c.err == 1 {
             return Err(Instability {
                 step: self.clock.step,

@@ -4,6 +4,7 @@
 //! [`Control`] and [`Event`]s.
 
 pub mod checkpoint;
+mod dir;
 pub mod mapfile;
 
 pub mod outputs;
@@ -11,7 +12,6 @@ pub mod status;
 
 use crate::backend::{Backend, FrameStats};
 use crate::error::{Error, Result};
-use crate::report::write_atomic;
 use crate::scene::Scene;
 use mapfile::MapLayers;
 use outputs::{Ending, Output, Sample};
@@ -41,6 +41,15 @@ pub struct RunOptions {
     pub checkpoint_minutes: f64,
     /// How many checkpoints to keep.
     pub keep_checkpoints: usize,
+}
+
+impl RunOptions {
+    /// The simulated time this run stops at: the scene's end, or `until` when earlier.
+    pub fn end_of(&self, scene: &Scene) -> f64 {
+        self.until
+            .unwrap_or(scene.spec.time.end)
+            .min(scene.spec.time.end)
+    }
 }
 
 impl Default for RunOptions {
@@ -130,28 +139,6 @@ pub struct Resume {
     pub checkpoint: checkpoint::Checkpoint,
 }
 
-/// Creates `out/<name>-<yyyymmdd-hhmmss>` (with a suffix if it exists).
-fn make_run_dir(out: &Path, name: &str) -> Result<PathBuf> {
-    std::fs::create_dir_all(out).map_err(|e| Error::output_io(out, e))?;
-    let stamp = chrono::Local::now().format("%Y%m%d-%H%M%S");
-    for k in 0..1000 {
-        let dir = if k == 0 {
-            out.join(format!("{name}-{stamp}"))
-        } else {
-            out.join(format!("{name}-{stamp}-{k}"))
-        };
-        match std::fs::create_dir(&dir) {
-            Ok(()) => return Ok(dir),
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
-            Err(e) => return Err(Error::output_io(&dir, e)),
-        }
-    }
-    Err(Error::run(format!(
-        "{}: cannot find a free run directory name",
-        out.display()
-    )))
-}
-
 /// `6` for 6.0, `2.24285` for 2.24285: the shortest exact decimal.
 pub fn time_label(t: f64) -> String {
     format!("{t}")
@@ -204,28 +191,15 @@ fn targets(scene: &Scene, end: f64) -> Vec<(f64, bool)> {
     t
 }
 
-/// Removes temporary files a killed run left behind (final names are always whole).
-fn remove_stale_temporaries(dir: &Path) {
-    for d in [
-        dir.to_path_buf(),
-        dir.join("fields"),
-        dir.join("checkpoint"),
-    ] {
-        for e in std::fs::read_dir(d).into_iter().flatten().flatten() {
-            let n = e.file_name().to_string_lossy().into_owned();
-            if n.starts_with('.') && n.contains(".tmp") {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
-    }
-}
-
 /// How a run's stepping ended, when it did not fail.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Stop {
     Finished,
     Stopped,
 }
+
+/// Largest relative volume-ledger error a run accepts.
+pub const LEDGER_LIMIT: f64 = 1e-6;
 
 /// The loop's position: the next output target and the last frame's figures.
 struct Progress {
@@ -236,6 +210,16 @@ struct Progress {
 }
 
 impl Progress {
+    /// At the start of a run, or where its checkpoint left it.
+    fn after(checkpoint: Option<&checkpoint::Checkpoint>) -> Progress {
+        Progress {
+            next: checkpoint.map_or(0, |c| c.header.next_target),
+            last: None,
+            wall_before: checkpoint.map_or(0.0, |c| c.header.wall_s),
+            started: Instant::now(),
+        }
+    }
+
     fn wall(&self) -> f64 {
         self.wall_before + self.started.elapsed().as_secs_f64()
     }
@@ -252,33 +236,11 @@ pub fn run(
     resume: Option<Resume>,
     events: &mut dyn FnMut(Event),
 ) -> Result<RunSummary> {
-    let end = opts
-        .until
-        .unwrap_or(scene.spec.time.end)
-        .min(scene.spec.time.end);
-    let (dir, checkpoint) = open_run_dir(scene, backend, opts, resume)?;
-    let record = RunRecord::new(
-        &dir,
-        scene,
-        &backend.name(),
-        &opts.command,
-        &opts.scene_dir,
-        end,
-    );
-    let mut progress = Progress {
-        next: checkpoint.as_ref().map_or(0, |c| c.header.next_target),
-        last: None,
-        wall_before: checkpoint.as_ref().map_or(0.0, |c| c.header.wall_s),
-        started: Instant::now(),
-    };
-    let running = Outcome {
-        status: "running",
-        wall_s: progress.wall_before,
-        last: None,
-        error: None,
-        readbacks: None,
-    };
-    record.write(&running)?;
+    let end = opts.end_of(scene);
+    let (dir, checkpoint) = dir::open(scene, backend, opts, resume)?;
+    let record = RunRecord::new(&dir, scene, &backend.name(), opts, end);
+    let mut progress = Progress::after(checkpoint.as_ref());
+    record.write(&Outcome::running(progress.wall_before))?;
     let events = RefCell::new(events);
     (events.borrow_mut())(Event::Started(RunHeader {
         scene: scene.name.clone(),
@@ -286,225 +248,221 @@ pub fn run(
         dir: dir.clone(),
         end,
     }));
+    let session = Session {
+        dir: &dir,
+        scene,
+        opts,
+        control,
+        end,
+    };
     let mut outputs = Vec::new();
-    let stepped = outputs::standard(scene, &dir, opts, checkpoint.is_none(), &events)
-        .and_then(|o| {
-            outputs = o;
-            restore_outputs(&mut outputs, checkpoint.as_ref())
-        })
-        .and_then(|()| {
-            step_through(
-                &dir,
-                scene,
-                backend,
-                opts,
-                control,
-                end,
-                &mut outputs,
-                &mut progress,
-            )
-        })
-        .and_then(|stop| {
-            // A clean stop keeps a checkpoint to resume from; a finished run keeps its final
-            // state, for extending it later and for comparing runs bit for bit.
-            take_checkpoint(&dir, backend, &outputs, &progress, opts.keep_checkpoints)?;
-            if stop == Stop::Stopped {
-                progress.last = Some(backend.stats()?);
-            }
-            Ok(stop)
-        });
-    // Every output finishes, whatever happened; the first error is the run's.
-    let last = progress.last.take();
+    let stepped = session.drive(
+        backend,
+        &mut outputs,
+        checkpoint.as_ref(),
+        &events,
+        &mut progress,
+    );
+    let (status, result) = finish(&mut outputs, stepped, progress.last.as_ref());
+    drop(outputs);
+    let message = result.as_ref().err().map(ToString::to_string);
+    let recorded = record.write(&Outcome {
+        status,
+        wall_s: progress.wall(),
+        last: progress.last.as_ref(),
+        error: message.as_deref(),
+        readbacks: backend.device_readbacks(),
+    });
+    (events.borrow_mut())(Event::Done {
+        status: status.into(),
+        message,
+        dir: dir.clone(),
+    });
+    result.map_err(|e| e.with_context(&format!("(outputs so far kept in {})", dir.display())))?;
+    recorded?;
+    Ok(RunSummary {
+        wall_s: progress.wall(),
+        last: progress.last.unwrap_or_default(),
+        status: status.into(),
+        dir,
+    })
+}
+
+/// Finishes every output, whatever happened (the first error is the run's), and names the
+/// run's status.
+fn finish(
+    outputs: &mut [Box<dyn Output + '_>],
+    stepped: Result<Stop>,
+    last: Option<&FrameStats>,
+) -> (&'static str, Result<()>) {
     let status = match &stepped {
         Ok(Stop::Finished) => "finished",
         Ok(Stop::Stopped) => "stopped",
         Err(_) => "failed",
     };
-    let ending = Ending {
-        status,
-        last: last.as_ref(),
-    };
+    let ending = Ending { status, last };
     let finished = outputs
         .iter_mut()
         .map(|o| o.finish(&ending))
         .fold(Ok(()), Result::and);
-    drop(outputs);
-    let result = stepped.and_then(|stop| finished.map(|()| stop));
-    let message = result.as_ref().err().map(|e| e.to_string());
-    let wall = progress.wall();
-    let outcome = Outcome {
-        status: if result.is_ok() { status } else { "failed" },
-        wall_s: wall,
-        last: last.as_ref(),
-        error: message.as_deref(),
-        readbacks: backend.device_readbacks(),
-    };
-    let recorded = record.write(&outcome);
-    (events.borrow_mut())(Event::Done {
-        status: outcome.status.into(),
-        message: message.clone(),
-        dir: dir.clone(),
-    });
-    let kept = |e: Error| e.with_context(&format!("(outputs so far kept in {})", dir.display()));
-    result.map_err(kept)?;
-    recorded?;
-    Ok(RunSummary {
-        dir,
-        last: last.clone().unwrap_or_default(),
-        wall_s: wall,
-        status: outcome.status.into(),
-    })
-}
-
-/// A fresh run directory with its `scene.toml`, or the resumed one with the backend restored
-/// from its newest checkpoint.
-fn open_run_dir(
-    scene: &Scene,
-    backend: &mut dyn Backend,
-    opts: &RunOptions,
-    resume: Option<Resume>,
-) -> Result<(PathBuf, Option<checkpoint::Checkpoint>)> {
-    match resume {
-        None => {
-            let dir = make_run_dir(&opts.out, &scene.name)?;
-            let scene_toml = toml::to_string(&scene.spec)
-                .map_err(|e| Error::run(format!("cannot serialise the scene: {e}")))?;
-            write_atomic(&dir.join("scene.toml"), scene_toml.as_bytes())?;
-            Ok((dir, None))
-        }
-        Some(r) => {
-            backend
-                .load_state(&r.checkpoint.state)
-                .map_err(|e| Error::bad(format!("{}: {e}", r.dir.display())))?;
-            remove_stale_temporaries(&r.dir);
-            Ok((r.dir, Some(r.checkpoint)))
-        }
+    match stepped.and(finished) {
+        Ok(()) => (status, Ok(())),
+        Err(e) => ("failed", Err(e)),
     }
 }
 
-fn restore_outputs(
-    outputs: &mut [Box<dyn Output + '_>],
-    checkpoint: Option<&checkpoint::Checkpoint>,
-) -> Result<()> {
-    let Some(c) = checkpoint else { return Ok(()) };
-    for o in outputs.iter_mut() {
-        if let Some(bytes) = c.section(o.name()) {
-            o.restore(bytes)?;
+/// What the stepping loop needs to know of the run.
+struct Session<'a> {
+    dir: &'a Path,
+    scene: &'a Scene,
+    opts: &'a RunOptions,
+    control: &'a Control,
+    end: f64,
+}
+
+impl Session<'_> {
+    /// Builds and restores the outputs, steps through the targets, and keeps a checkpoint of
+    /// the state reached: to resume from after a stop, to extend or compare a finished run.
+    fn drive<'e, 'f: 'e>(
+        &self,
+        backend: &mut dyn Backend,
+        outputs: &mut Vec<Box<dyn Output + 'e>>,
+        checkpoint: Option<&checkpoint::Checkpoint>,
+        events: &'e outputs::Events<'f>,
+        progress: &mut Progress,
+    ) -> Result<Stop> {
+        *outputs = outputs::standard(
+            self.scene,
+            self.dir,
+            self.opts,
+            checkpoint.is_none(),
+            events,
+        )?;
+        if let Some(c) = checkpoint {
+            for o in outputs.iter_mut() {
+                if let Some(bytes) = c.section(o.name()) {
+                    o.restore(bytes)?;
+                }
+            }
         }
+        let stop = self.step_through(backend, outputs, progress)?;
+        self.checkpoint(backend, outputs, progress)?;
+        if stop == Stop::Stopped {
+            progress.last = Some(backend.stats()?);
+        }
+        Ok(stop)
+    }
+
+    /// Steps from target to target, handing each output its sample, until the end, a stop
+    /// or a failure.
+    fn step_through(
+        &self,
+        backend: &mut dyn Backend,
+        outputs: &mut [Box<dyn Output + '_>],
+        progress: &mut Progress,
+    ) -> Result<Stop> {
+        let all_targets = targets(self.scene, self.end);
+        let opts = self.opts;
+        let mut schedule =
+            checkpoint::Schedule::new(opts.checkpoint_frames, opts.checkpoint_minutes);
+        let first = backend.stats()?;
+        let (mut last_wall, mut last_steps) = (progress.wall_before, first.step);
+        progress.last = Some(first);
+        while progress.next < all_targets.len() {
+            let (t, field_only) = all_targets[progress.next];
+            if self.advance_answering(backend, t)? == Stop::Stopped {
+                return Ok(Stop::Stopped);
+            }
+            let stats = if field_only {
+                None
+            } else {
+                Some(backend.stats()?)
+            };
+            let wall = progress.wall();
+            let steps_per_s = match &stats {
+                Some(s) if wall > last_wall => (s.step - last_steps) as f64 / (wall - last_wall),
+                _ => 0.0,
+            };
+            let at = Sample::new(&*backend, self.scene, t, stats.as_ref(), wall, steps_per_s);
+            for o in outputs.iter_mut() {
+                o.frame(&at)?;
+            }
+            progress.next += 1;
+            let Some(s) = stats else { continue };
+            (last_wall, last_steps) = (wall, s.step);
+            let verdict = health(self.scene, &s);
+            progress.last = Some(s);
+            verdict?;
+            if schedule.frame() && progress.next < all_targets.len() {
+                self.checkpoint(backend, outputs, progress)?;
+                schedule.taken();
+            }
+        }
+        Ok(Stop::Finished)
+    }
+
+    /// Steps to `t` in bounded chunks, so that q, p and signals are answered promptly.
+    fn advance_answering(&self, backend: &mut dyn Backend, t: f64) -> Result<Stop> {
+        let control = self.control;
+        loop {
+            if control.stopping() {
+                return Ok(Stop::Stopped);
+            }
+            if control.paused() {
+                control.idle.store(true, Ordering::SeqCst);
+                std::thread::sleep(Duration::from_millis(20));
+                continue;
+            }
+            control.idle.store(false, Ordering::SeqCst);
+            match backend.advance(t, 32) {
+                Ok(true) => return Ok(Stop::Finished),
+                Ok(false) => {}
+                Err(e) => return Err(Error::run(format!("{}: {e}", self.scene.name))),
+            }
+        }
+    }
+
+    fn checkpoint(
+        &self,
+        backend: &dyn Backend,
+        outputs: &[Box<dyn Output + '_>],
+        progress: &Progress,
+    ) -> Result<()> {
+        let sections: Vec<(String, Vec<u8>)> = outputs
+            .iter()
+            .map(|o| (o.name().to_string(), o.save()))
+            .collect();
+        let header = checkpoint::Header {
+            version: env!("CARGO_PKG_VERSION").into(),
+            backend: backend.name(),
+            next_target: progress.next,
+            t: backend.time(),
+            step: backend.steps(),
+            wall_s: progress.wall(),
+            sections: sections
+                .iter()
+                .map(|(n, b)| (n.clone(), b.len() as u64))
+                .collect(),
+        };
+        let c = checkpoint::Checkpoint {
+            header,
+            sections,
+            state: backend.save_state()?,
+        };
+        checkpoint::write(self.dir, &c, self.opts.keep_checkpoints).map(|_| ())
+    }
+}
+
+/// A frame whose volume ledger is off or that holds non-finite particles stops the run (after
+/// its outputs are written, so the bad frame is on record).
+fn health(scene: &Scene, s: &FrameStats) -> Result<()> {
+    if s.ledger_error > LEDGER_LIMIT || s.nan_count > 0 {
+        return Err(Error::run(format!(
+            "{}: volume ledger error {:.3e} (limit {LEDGER_LIMIT:e}) and {} non-finite particles at t = {} s, step {}",
+            scene.name, s.ledger_error, s.nan_count, s.t, s.step
+        )));
     }
     Ok(())
-}
-
-/// Steps from target to target, handing each output its sample, until the end, a stop or a
-/// failure.
-fn step_through(
-    dir: &Path,
-    scene: &Scene,
-    backend: &mut dyn Backend,
-    opts: &RunOptions,
-    control: &Control,
-    end: f64,
-    outputs: &mut [Box<dyn Output + '_>],
-    progress: &mut Progress,
-) -> Result<Stop> {
-    let all_targets = targets(scene, end);
-    let mut schedule = checkpoint::Schedule::new(opts.checkpoint_frames, opts.checkpoint_minutes);
-    let first = backend.stats()?;
-    let (mut last_wall, mut last_steps) = (progress.wall_before, first.step);
-    progress.last = Some(first);
-    while progress.next < all_targets.len() {
-        let (t, field_only) = all_targets[progress.next];
-        if advance_answering(backend, control, t, &scene.name)? == Stop::Stopped {
-            return Ok(Stop::Stopped);
-        }
-        let stats = if field_only {
-            None
-        } else {
-            Some(backend.stats()?)
-        };
-        let wall = progress.wall();
-        let steps_per_s = match &stats {
-            Some(s) if wall > last_wall => (s.step - last_steps) as f64 / (wall - last_wall),
-            _ => 0.0,
-        };
-        let at = Sample::new(&*backend, scene, t, stats.as_ref(), wall, steps_per_s);
-        for o in outputs.iter_mut() {
-            o.frame(&at)?;
-        }
-        progress.next += 1;
-        let Some(s) = stats else { continue };
-        (last_wall, last_steps) = (wall, s.step);
-        let bad = s.ledger_error > 1e-6 || s.nan_count > 0;
-        let message = format!(
-            "{}: volume ledger error {:.3e} (limit 1e-6) and {} non-finite particles at t = {} s, step {}",
-            scene.name, s.ledger_error, s.nan_count, s.t, s.step
-        );
-        progress.last = Some(s);
-        if bad {
-            return Err(Error::run(message));
-        }
-        if schedule.frame() && progress.next < all_targets.len() {
-            take_checkpoint(dir, backend, outputs, progress, opts.keep_checkpoints)?;
-            schedule.taken();
-        }
-    }
-    Ok(Stop::Finished)
-}
-
-/// Steps to `t` in bounded chunks, so that q, p and signals are answered promptly.
-fn advance_answering(
-    backend: &mut dyn Backend,
-    control: &Control,
-    t: f64,
-    name: &str,
-) -> Result<Stop> {
-    loop {
-        if control.stopping() {
-            return Ok(Stop::Stopped);
-        }
-        if control.paused() {
-            control.idle.store(true, Ordering::SeqCst);
-            std::thread::sleep(Duration::from_millis(20));
-            continue;
-        }
-        control.idle.store(false, Ordering::SeqCst);
-        match backend.advance(t, 32) {
-            Ok(true) => return Ok(Stop::Finished),
-            Ok(false) => {}
-            Err(e) => return Err(Error::run(format!("{name}: {e}"))),
-        }
-    }
-}
-
-fn take_checkpoint(
-    dir: &Path,
-    backend: &dyn Backend,
-    outputs: &[Box<dyn Output + '_>],
-    progress: &Progress,
-    keep: usize,
-) -> Result<()> {
-    let sections: Vec<(String, Vec<u8>)> = outputs
-        .iter()
-        .map(|o| (o.name().to_string(), o.save()))
-        .collect();
-    let header = checkpoint::Header {
-        version: env!("CARGO_PKG_VERSION").into(),
-        backend: backend.name(),
-        next_target: progress.next,
-        t: backend.time(),
-        step: backend.steps(),
-        wall_s: progress.wall(),
-        sections: sections
-            .iter()
-            .map(|(n, b)| (n.clone(), b.len() as u64))
-            .collect(),
-    };
-    let c = checkpoint::Checkpoint {
-        header,
-        sections,
-        state: backend.save_state()?,
-    };
-    checkpoint::write(dir, &c, keep).map(|_| ())
 }
 
 /// Loads what `--resume RUN_DIR` needs: the resolved scene (relative paths against the original

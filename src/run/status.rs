@@ -5,6 +5,7 @@
 use crate::backend::{FrameStats, Readbacks};
 use crate::error::{Error, Result};
 use crate::report::write_atomic;
+use crate::run::RunOptions;
 use crate::scene::Scene;
 use serde_json::json;
 use std::io::Write;
@@ -25,20 +26,26 @@ pub struct Outcome<'a> {
     pub readbacks: Option<Readbacks>,
 }
 
+impl Outcome<'_> {
+    /// A run under way.
+    pub fn running(wall_s: f64) -> Outcome<'static> {
+        Outcome {
+            status: "running",
+            wall_s,
+            last: None,
+            error: None,
+            readbacks: None,
+        }
+    }
+}
+
 impl RunRecord {
-    pub fn new(
-        dir: &Path,
-        scene: &Scene,
-        backend: &str,
-        command: &str,
-        scene_dir: &Path,
-        end: f64,
-    ) -> RunRecord {
+    pub fn new(dir: &Path, scene: &Scene, backend: &str, opts: &RunOptions, end: f64) -> RunRecord {
         let head = json!({
             "freshet": env!("CARGO_PKG_VERSION"),
             "scene": scene.name,
-            "scene_dir": scene_dir,
-            "command": command,
+            "scene_dir": opts.scene_dir,
+            "command": opts.command,
             "backend": backend,
             // Who writes this run: `freshet watch` on the same host tells a run whose process
             // died without a final status from one still going.

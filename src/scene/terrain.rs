@@ -626,7 +626,11 @@ impl Npy {
             (TypeChar::Uint, 1) => conv(npy.into_vec::<u8>().map_err(bad)?),
             (TypeChar::Uint, 2) => conv(npy.into_vec::<u16>().map_err(bad)?),
             (TypeChar::Uint, 4) => conv(npy.into_vec::<u32>().map_err(bad)?),
-            _ => return Err(format!("unsupported dtype '{ts}' (a numeric dtype expected)")),
+            _ => {
+                return Err(format!(
+                    "unsupported dtype '{ts}' (a numeric dtype expected)"
+                ))
+            }
         };
         Ok(Npy {
             shape,
@@ -701,11 +705,31 @@ mod tests {
         assert_eq!(a.data, vec![1.5]);
         // Each of these once sliced `descr[1..]` or read past the end; now each is an error.
         for (what, header, body) in [
-            ("empty dtype", "{'descr': '', 'fortran_order': False, 'shape': (1,), }", &[0u8; 8][..]),
-            ("non-ASCII dtype", "{'descr': 'ü', 'fortran_order': False, 'shape': (1,), }", &[0u8; 8][..]),
-            ("string dtype", "{'descr': '<U4', 'fortran_order': False, 'shape': (1,), }", &[0u8; 16][..]),
-            ("truncated body", "{'descr': '<f8', 'fortran_order': False, 'shape': (4,), }", &[0u8; 8][..]),
-            ("bad shape", "{'descr': '<f8', 'fortran_order': False, 'shape': (x,), }", &[0u8; 8][..]),
+            (
+                "empty dtype",
+                "{'descr': '', 'fortran_order': False, 'shape': (1,), }",
+                &[0u8; 8][..],
+            ),
+            (
+                "non-ASCII dtype",
+                "{'descr': 'ü', 'fortran_order': False, 'shape': (1,), }",
+                &[0u8; 8][..],
+            ),
+            (
+                "string dtype",
+                "{'descr': '<U4', 'fortran_order': False, 'shape': (1,), }",
+                &[0u8; 16][..],
+            ),
+            (
+                "truncated body",
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (4,), }",
+                &[0u8; 8][..],
+            ),
+            (
+                "bad shape",
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (x,), }",
+                &[0u8; 8][..],
+            ),
         ] {
             let e = Npy::parse(&npy(header, body));
             assert!(e.is_err(), "{what}: accepted");
