@@ -24,7 +24,11 @@ override NODATA: bool = false;   // the terrain has NoData cells
 override EDGES: bool = true;     // some domain edge is closed (mirror images)
 
 struct Params {
-    // SimParams (src/model/params.rs), field for field.
+    // SimParams (src/model/params.rs), field for field (tests/layout.rs pins the offsets). Its
+    // model switches (kernel, smoothing, pressure, bed, viscosity, restraint_on, friction_on)
+    // are the CPU's; no shader reads them, because on the GPU the same choices are the
+    // override constants above, so a scene's pipelines hold only its own terms. They stay so
+    // that this block is SimParams byte for byte.
     gravity: f32,
     water_density: f32,
     h0: f32,

@@ -1,4 +1,4 @@
-// Density and smoothing length (paper eqs 4, 10, 16; DESIGN §4), the twin of
+// Density and smoothing length (paper eqs 4, 10, 16; docs/architecture.md §4), the twin of
 // src/cpu/density.rs: ρ_i = Σ_j m_j W(x_ij, h_i) over the sheet and its mirror images, with
 // boundary particles as in the CPU backend (ρ = Σ m W / (1 − Σ V W) for swe, + ρ0 Σ V W for gas);
 // h fixed, from eq 10, or solved with ρ by Newton's method. Falling water is skipped here.

@@ -1,4 +1,4 @@
-// Emission (DESIGN §4 sources), the twin of CpuBackend::emit: each inflow accumulates its
+// Emission (docs/architecture.md §4 sources), the twin of CpuBackend::emit: each inflow accumulates its
 // hydrograph's volume over the step and, while a particle's worth is pending, appends a particle
 // at a point of its region. The points are drawn on the host, ahead of time, from the CPU
 // backend's sampler and random stream (they do not depend on time); this pass takes them in

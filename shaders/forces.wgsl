@@ -1,4 +1,4 @@
-// Accelerations (DESIGN §4), the twin of src/cpu/forces.rs: pressure (swe with the grad-h
+// Accelerations (docs/architecture.md §4), the twin of src/cpu/forces.rs: pressure (swe with the grad-h
 // factor Ω, balanced surface gradient, or the paper's gas law), the bed slope, dissipation
 // (paper, artificial, Lax–Friedrichs) and boundary particles. Neighbours across a closed edge
 // are mirror images: the pair term is evaluated for the reflected particle i and reflected back.

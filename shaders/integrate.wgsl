@@ -1,4 +1,4 @@
-// Time stepping (DESIGN §4), the twin of CpuBackend::advance/step_once and src/cpu/integrate.rs:
+// Time stepping (docs/architecture.md §4), the twin of CpuBackend::advance/step_once and src/cpu/integrate.rs:
 //   step_begin (one thread): dt from the last step's reductions (CFL, acceleration bound, a
 //     fixed dt and sub-stepping, landing exactly on the target), the grid for this step;
 //   kick_drift: half kick with Manning friction and the terrain-difference restraint, ballistic

@@ -1,4 +1,4 @@
-// Frame statistics (DESIGN §8), the twin of CpuBackend::stats, reduced on the GPU so that only
+// Frame statistics (docs/architecture.md §8), the twin of CpuBackend::stats, reduced on the GPU so that only
 // one record of 16 numbers and a speed histogram cross to the host:
 //   stats_partial: one record per workgroup of 64 particles (tree reduction in shared memory);
 //   stats_final: one workgroup folds the records into partials[FINAL..].

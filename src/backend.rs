@@ -9,7 +9,7 @@ use crate::scene::GridSpec;
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
-/// Figures of one output frame (DESIGN §8). Reduced by the backend (on the GPU for the GPU
+/// Figures of one output frame (docs/architecture.md §8). Reduced by the backend (on the GPU for the GPU
 /// backend) so that only this small struct crosses to the host.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 #[serde(default)]

@@ -1,4 +1,4 @@
-//! `freshet bench`: throughput of the solver backends on one standard scene (DESIGN §8:
+//! `freshet bench`: throughput of the solver backends on one standard scene (docs/architecture.md §8:
 //! particle-steps/s = particles × steps / wall seconds of stepping).
 //!
 //! The standard scene is a dam break in a closed flat basin: a square water block of N

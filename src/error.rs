@@ -1,4 +1,4 @@
-//! The two kinds of failure a user can see, and the exit codes they map to (DESIGN §2):
+//! The two kinds of failure a user can see, and the exit codes they map to (docs/architecture.md §2):
 //! bad input (scene, DEM, flags) exits 2; a run that fails (instability, I/O) exits 1.
 
 use std::path::Path;

@@ -1,4 +1,4 @@
-//! Analytic validation (DESIGN §8): runs the shipped validation scenes and measures their error
+//! Analytic validation (docs/architecture.md §8): runs the shipped validation scenes and measures their error
 //! against the exact solutions of `model::analytic`. Used by `freshet validate` and by the tests.
 
 use crate::backend::{Backend, FrameStats};

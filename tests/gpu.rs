@@ -86,7 +86,7 @@ fn fixed_step_scene(file: &str) -> Scene {
 /// velocity, density and h moved by up to one f32 rounding step, 2⁻²⁴ relative).
 fn perturbed_at_f32(s: &Scene) -> CpuBackend {
     let mut c = CpuBackend::new(s);
-    let mut p = c.take_particles();
+    let mut p = c.particles().clone();
     let mut seed = 0x9E37_79B9_7F4A_7C15u64;
     let mut jitter = |x: f64| {
         seed = seed

@@ -1,4 +1,4 @@
-//! Density and smoothing length (paper eqs 4, 10, 16; DESIGN §4). CPU twin of the GPU density
+//! Density and smoothing length (paper eqs 4, 10, 16; docs/architecture.md §4). CPU twin of the GPU density
 //! pass.
 //!
 //! h_i = κ (m_i/ρ_i)^½ is eq 10 with ρ0 = m_i/Δx² (for equal masses it is the paper's

@@ -1,4 +1,4 @@
-//! Accelerations (DESIGN §4): pressure, bed slope, dissipation and boundary particles. CPU twin
+//! Accelerations (docs/architecture.md §4): pressure, bed slope, dissipation and boundary particles. CPU twin
 //! of the GPU forces pass. Friction and the restraint act in the integrator (they are
 //! semi-implicit velocity corrections).
 

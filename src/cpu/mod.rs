@@ -9,20 +9,17 @@ pub mod density;
 pub mod forces;
 pub mod grid;
 pub mod integrate;
-pub mod state;
 
 use crate::backend::{Backend, FrameStats, Instability, Snapshot};
-use crate::model::kernels::KernelKind;
-use crate::model::params::{SimParams, EAST, NORTH, SOUTH, WEST};
-use crate::model::rng;
+use crate::model::params::{grid_cell, sheet_hmax, SimParams, EAST, NORTH, SOUTH, WEST};
 use crate::scene::obstacles::boundary_particles;
 use crate::scene::region::Region;
 use crate::scene::terrain::Heightfield;
-use crate::scene::{GridSpec, Inflow, Scene};
+use crate::scene::{GridSpec, Scene};
+use crate::state::{codec, Clock, Emitter, Particles, SolverState};
 use glam::DVec2;
 use grid::NeighbourGrid;
 use rayon::prelude::*;
-use std::collections::VecDeque;
 use std::sync::Arc;
 
 /// The particles that density and forces see: the water sheet plus mirror ghosts across closed
@@ -49,50 +46,18 @@ pub struct Boundary {
     pub grid: Option<NeighbourGrid>,
 }
 
-struct InflowState {
-    inflow: Inflow,
-    /// Volume asked for but not yet emitted (less than one particle's).
-    pending: f64,
-    /// Points drawn from the random stream but not yet emitted, taken before new draws. Empty
-    /// in a CPU run; a GPU checkpoint carries the points its device queue still held.
-    queued: VecDeque<DVec2>,
-}
-
 pub struct CpuBackend {
     prm: SimParams,
     terrain: Arc<Heightfield>,
     spacing: f64,
     obstacles: Vec<Region>,
     outflows: Vec<Region>,
-    inflows: Vec<InflowState>,
     friction_zones: Vec<(Region, f64)>,
     bnd: Boundary,
-    // Particle state, one entry per particle.
-    id: Vec<u32>,
-    pos: Vec<DVec2>,
-    prev: Vec<DVec2>,
-    vel: Vec<DVec2>,
-    acc: Vec<DVec2>,
-    mass: Vec<f64>,
-    rho: Vec<f64>,
-    h: Vec<f64>,
-    omega: Vec<f64>,
-    /// Height above datum of a falling particle; NaN on the sheet.
-    z: Vec<f64>,
-    vz: Vec<f64>,
-    restraint: Vec<f64>,
+    parts: Particles,
+    clock: Clock,
+    emitter: Emitter,
     sheet: Sheet,
-    t: f64,
-    step: u64,
-    dt_last: f64,
-    cfl_last: f64,
-    next_id: u32,
-    rng: u64,
-    vol_initial: f64,
-    vol_in: f64,
-    vol_out: f64,
-    emitted: u64,
-    removed: u64,
     fixed_dt: Option<f64>,
     allow_substep: bool,
     /// Cell size of the current sheet grid (kept so a restored state rebuilds the same grid).
@@ -117,49 +82,26 @@ impl CpuBackend {
         });
         let mut b = CpuBackend {
             prm,
-            terrain,
+            terrain: terrain.clone(),
             spacing: scene.spacing,
             obstacles: scene.obstacles.clone(),
             outflows: scene.outflows.clone(),
-            inflows: scene
-                .inflows
-                .iter()
-                .map(|f| InflowState {
-                    inflow: f.clone(),
-                    pending: 0.0,
-                    queued: VecDeque::new(),
-                })
-                .collect(),
             friction_zones: scene.friction_zones.clone(),
             bnd: Boundary {
                 pos: bp.pos,
                 volume: bp.volume,
                 grid: bgrid,
             },
-            id: vec![],
-            pos: vec![],
-            prev: vec![],
-            vel: vec![],
-            acc: vec![],
-            mass: vec![],
-            rho: vec![],
-            h: vec![],
-            omega: vec![],
-            z: vec![],
-            vz: vec![],
-            restraint: vec![],
+            parts: Particles::default(),
+            clock: Clock::default(),
+            emitter: Emitter::new(
+                &scene.inflows,
+                scene.seed,
+                &scene.obstacles,
+                terrain.clone(),
+                glam::DVec2::new(prm.width as f64, prm.height as f64),
+            ),
             sheet: empty_sheet(&prm),
-            t: 0.0,
-            step: 0,
-            dt_last: 0.0,
-            cfl_last: 0.0,
-            next_id: 0,
-            rng: scene.seed ^ 0x5EED,
-            vol_initial: 0.0,
-            vol_in: 0.0,
-            vol_out: 0.0,
-            emitted: 0,
-            removed: 0,
             fixed_dt: scene.spec.time.dt,
             allow_substep: scene.spec.time.substep,
             cell: prm.h0 as f64,
@@ -168,35 +110,25 @@ impl CpuBackend {
         b.rebuild_sheet();
         b.density_pass();
         b.balance_masses(scene);
-        b.vol_initial = b.volume();
+        b.clock.vol_initial = b.volume();
         b.forces_pass();
         b
     }
 
     fn push_particle(&mut self, p: DVec2, v: DVec2, mass: f64, depth: f64, z: f64) {
-        self.id.push(self.next_id);
-        self.next_id += 1;
-        self.pos.push(p);
-        self.prev.push(p);
-        self.vel.push(v);
-        self.acc.push(DVec2::ZERO);
-        self.mass.push(mass);
-        self.rho.push(depth * self.prm.water_density as f64);
-        self.h.push(self.prm.h0 as f64);
-        self.omega.push(1.0);
-        self.z.push(z);
-        self.vz.push(0.0);
-        self.restraint.push(0.0);
-    }
-
-    fn blocked(&self, p: DVec2) -> bool {
-        let (w, h) = (self.prm.width as f64, self.prm.height as f64);
-        p.x < 0.0
-            || p.y < 0.0
-            || p.x > w
-            || p.y > h
-            || self.obstacles.iter().any(|o| o.contains(p))
-            || self.terrain.is_nodata_at(p)
+        self.parts.id.push(self.clock.next_id);
+        self.clock.next_id += 1;
+        self.parts.pos.push(p);
+        self.parts.prev.push(p);
+        self.parts.vel.push(v);
+        self.parts.acc.push(DVec2::ZERO);
+        self.parts.mass.push(mass);
+        self.parts.rho.push(depth * self.prm.water_density as f64);
+        self.parts.h.push(self.prm.h0 as f64);
+        self.parts.omega.push(1.0);
+        self.parts.z.push(z);
+        self.parts.vz.push(0.0);
+        self.parts.restraint.push(0.0);
     }
 
     fn place_initial_water(&mut self, scene: &Scene) {
@@ -212,7 +144,7 @@ impl CpuBackend {
             for j in j0..j1 {
                 for i in i0..i1 {
                     let p = DVec2::new((i as f64 + 0.5) * dx, (j as f64 + 0.5) * dx);
-                    if !wb.region.contains(p) || self.blocked(p) {
+                    if !wb.region.contains(p) || self.emitter.blocked(p) {
                         continue;
                     }
                     let bed = self.terrain.height_at(p);
@@ -236,6 +168,7 @@ impl CpuBackend {
     fn balance_masses(&mut self, scene: &Scene) {
         let rw = self.prm.water_density as f64;
         let targets: Vec<Option<f64>> = self
+            .parts
             .pos
             .iter()
             .map(|&p| {
@@ -253,9 +186,9 @@ impl CpuBackend {
             let mut worst: f64 = 0.0;
             for (i, t) in targets.iter().enumerate() {
                 if let Some(t) = t {
-                    let r = t / self.rho[i];
+                    let r = t / self.parts.rho[i];
                     worst = worst.max((r - 1.0).abs());
-                    self.mass[i] *= r;
+                    self.parts.mass[i] *= r;
                 }
             }
             self.rebuild_sheet();
@@ -267,21 +200,16 @@ impl CpuBackend {
     }
 
     fn volume(&self) -> f64 {
-        self.mass.iter().sum::<f64>() / self.prm.water_density as f64 + 0.0
+        self.parts.mass.iter().sum::<f64>() / self.prm.water_density as f64 + 0.0
     }
 
     fn on_sheet(&self, i: usize) -> bool {
-        self.z[i].is_nan()
+        self.parts.z[i].is_nan()
     }
 
     /// Rebuilds the sheet (real particles + mirror ghosts) and its grid from current positions.
     fn rebuild_sheet(&mut self) {
-        let prm = &self.prm;
-        let hmax_now = (0..self.pos.len())
-            .filter(|&i| self.on_sheet(i))
-            .map(|i| self.h[i])
-            .fold(prm.h0 as f64, f64::max);
-        self.cell = (1.25 * hmax_now).clamp(prm.h0 as f64, prm.h_max as f64);
+        self.cell = grid_cell(sheet_hmax(&self.parts, self.prm.h0 as f64), &self.prm);
         self.rebuild_sheet_with(self.cell);
     }
 
@@ -289,10 +217,10 @@ impl CpuBackend {
         let prm = &self.prm;
         let (w, hh) = (prm.width as f64, prm.height as f64);
         let mut s = empty_sheet(prm);
-        for i in 0..self.pos.len() {
+        for i in 0..self.parts.pos.len() {
             if self.on_sheet(i) {
                 s.src.push(i as u32);
-                s.pos.push(self.pos[i]);
+                s.pos.push(self.parts.pos[i]);
                 s.flip.push(DVec2::ONE);
             }
         }
@@ -301,7 +229,7 @@ impl CpuBackend {
         let closed = |bit: u32| !prm.edge_open(bit);
         for k in 0..s.n_real {
             let i = s.src[k] as usize;
-            let p = self.pos[i];
+            let p = self.parts.pos[i];
             let mut xs: [Option<f64>; 2] = [None, None];
             let mut ys: [Option<f64>; 2] = [None, None];
             if closed(WEST) && p.x < cell {
@@ -332,7 +260,7 @@ impl CpuBackend {
                 }
             }
         }
-        s.mass = s.src.iter().map(|&j| self.mass[j as usize]).collect();
+        s.mass = s.src.iter().map(|&j| self.parts.mass[j as usize]).collect();
         let (lo, hi) = bounds(prm, cell);
         s.grid = NeighbourGrid::build(&s.pos, cell, lo, hi);
         self.sheet = s;
@@ -346,11 +274,15 @@ impl CpuBackend {
             .src
             .iter()
             .zip(&s.flip)
-            .map(|(&j, f)| self.vel[j as usize] * *f)
+            .map(|(&j, f)| self.parts.vel[j as usize] * *f)
             .collect();
-        s.rho = s.src.iter().map(|&j| self.rho[j as usize]).collect();
-        s.h = s.src.iter().map(|&j| self.h[j as usize]).collect();
-        s.omega = s.src.iter().map(|&j| self.omega[j as usize]).collect();
+        s.rho = s.src.iter().map(|&j| self.parts.rho[j as usize]).collect();
+        s.h = s.src.iter().map(|&j| self.parts.h[j as usize]).collect();
+        s.omega = s
+            .src
+            .iter()
+            .map(|&j| self.parts.omega[j as usize])
+            .collect();
     }
 
     fn density_pass(&mut self) {
@@ -364,8 +296,8 @@ impl CpuBackend {
                     let q = density::Query {
                         pos: sheet.pos[k],
                         mass: sheet.mass[k],
-                        h_prev: self.h[i],
-                        rho_prev: self.rho[i],
+                        h_prev: self.parts.h[i],
+                        rho_prev: self.parts.rho[i],
                         h_cap: cap,
                     };
                     density::density(&q, prm, sheet, bnd)
@@ -374,9 +306,9 @@ impl CpuBackend {
             .collect();
         for (k, d) in out.into_iter().enumerate() {
             let i = self.sheet.src[k] as usize;
-            self.rho[i] = d.rho;
-            self.h[i] = d.h;
-            self.omega[i] = d.omega;
+            self.parts.rho[i] = d.rho;
+            self.parts.h[i] = d.h;
+            self.parts.omega[i] = d.omega;
         }
         self.copy_to_ghosts();
     }
@@ -391,15 +323,15 @@ impl CpuBackend {
                     sheet_index: k,
                     pos: sheet.pos[k],
                     vel: sheet.vel[k],
-                    rho: self.rho[i],
-                    h: self.h[i],
-                    omega: self.omega[i],
+                    rho: self.parts.rho[i],
+                    h: self.parts.h[i],
+                    omega: self.parts.omega[i],
                 };
                 forces::acceleration(&me, prm, sheet, bnd, terrain)
             })
             .collect();
         for (k, a) in acc.into_iter().enumerate() {
-            self.acc[self.sheet.src[k] as usize] = a;
+            self.parts.acc[self.sheet.src[k] as usize] = a;
         }
     }
 
@@ -452,23 +384,23 @@ impl CpuBackend {
         let mut rate: f64 = 0.0; // max (c + |v|)/h
         let mut acc_dt = f64::INFINITY;
         let h0 = self.prm.h0 as f64;
-        for i in 0..self.pos.len() {
+        for i in 0..self.parts.pos.len() {
             if !self.on_sheet(i) {
                 // Falling particles move at most C·h0 a step, so they meet the surface.
-                rate = rate.max((self.vel[i].length() + self.vz[i].abs() + (g * h0).sqrt()) / h0);
+                rate = rate.max(
+                    (self.parts.vel[i].length() + self.parts.vz[i].abs() + (g * h0).sqrt()) / h0,
+                );
                 continue;
             }
-            let c = forces::wave_speed(g, self.rho[i] / rw);
-            rate = rate.max((c + self.vel[i].length()) / self.h[i]);
-            let a = self.acc[i].length();
+            let c = forces::wave_speed(g, self.parts.rho[i] / rw);
+            rate = rate.max((c + self.parts.vel[i].length()) / self.parts.h[i]);
+            let a = self.parts.acc[i].length();
             if a > 0.0 {
-                acc_dt = acc_dt.min(0.25 * (self.h[i] / a).sqrt());
+                acc_dt = acc_dt.min(0.25 * (self.parts.h[i] / a).sqrt());
             }
         }
         // Freshly emitted water must be resolved from its first step.
-        for f in &self.inflows {
-            rate = rate.max(((g * f.inflow.emit_depth).sqrt() + f.inflow.velocity.length()) / h0);
-        }
+        rate = rate.max(self.emitter.rate(g, h0));
         let cfl = if rate > 0.0 {
             self.prm.cfl as f64 / rate
         } else {
@@ -479,24 +411,24 @@ impl CpuBackend {
 
     fn check(&self) -> Result<(), Instability> {
         let bad = |i: usize, q: &str, v: String| Instability {
-            step: self.step,
-            t: self.t,
-            particle: self.id[i],
+            step: self.clock.step,
+            t: self.clock.t,
+            particle: self.parts.id[i],
             quantity: q.to_string(),
             value: v,
         };
-        for i in 0..self.pos.len() {
-            if !self.pos[i].is_finite() {
-                return Err(bad(i, "position", format!("{:?}", self.pos[i])));
+        for i in 0..self.parts.pos.len() {
+            if !self.parts.pos[i].is_finite() {
+                return Err(bad(i, "position", format!("{:?}", self.parts.pos[i])));
             }
-            if !self.vel[i].is_finite() || self.vel[i].length() > 1e4 {
-                return Err(bad(i, "velocity", format!("{:?} m/s", self.vel[i])));
+            if !self.parts.vel[i].is_finite() || self.parts.vel[i].length() > 1e4 {
+                return Err(bad(i, "velocity", format!("{:?} m/s", self.parts.vel[i])));
             }
-            if !(self.rho[i].is_finite() && self.rho[i] >= 0.0) {
-                return Err(bad(i, "density", format!("{} kg/m²", self.rho[i])));
+            if !(self.parts.rho[i].is_finite() && self.parts.rho[i] >= 0.0) {
+                return Err(bad(i, "density", format!("{} kg/m²", self.parts.rho[i])));
             }
-            if !self.h[i].is_finite() {
-                return Err(bad(i, "smoothing length", format!("{}", self.h[i])));
+            if !self.parts.h[i].is_finite() {
+                return Err(bad(i, "smoothing length", format!("{}", self.parts.h[i])));
             }
         }
         Ok(())
@@ -510,54 +442,30 @@ impl CpuBackend {
         let rw = self.prm.water_density as f64;
         for (i, &g) in gone.iter().enumerate() {
             if g {
-                self.vol_out += self.mass[i] / rw;
-                self.removed += 1;
+                self.clock.vol_out += self.parts.mass[i] / rw;
+                self.clock.removed += 1;
             }
         }
-        macro_rules! compact {
-            ($($v:ident),*) => {$(
-                let mut k = 0;
-                self.$v.retain(|_| { let keep = !gone[k]; k += 1; keep });
-            )*};
-        }
-        compact!(id, pos, prev, vel, acc, mass, rho, h, omega, z, vz, restraint);
-    }
-
-    /// Rejection-samples a free point of inflow `f`'s region (64 tries) from the run's random
-    /// stream. The GPU backend draws its emission queue from the same sampler.
-    pub fn sample_emission_point(&mut self, f: usize) -> Option<DVec2> {
-        let reg = &self.inflows[f].inflow.region;
-        let (lo, hi) = reg.bbox();
-        for _ in 0..64 {
-            let q = lo
-                + (hi - lo) * DVec2::new(rng::uniform(&mut self.rng), rng::uniform(&mut self.rng));
-            if reg.contains(q) && !self.blocked(q) {
-                return Some(q);
-            }
-        }
-        None
+        let keep: Vec<bool> = gone.iter().map(|g| !g).collect();
+        self.parts.retain(&keep);
     }
 
     fn emit(&mut self, dt: f64) {
-        let a = self.spacing * self.spacing;
         let rw = self.prm.water_density as f64;
-        let t0 = self.t;
-        for f in 0..self.inflows.len() {
-            let (vp, vel) = {
-                let st = &mut self.inflows[f];
-                st.pending += st.inflow.hydrograph.volume(t0, t0 + dt);
-                (st.inflow.emit_depth * a, st.inflow.velocity)
-            };
-            while self.inflows[f].pending >= vp {
-                let queued = self.inflows[f].queued.pop_front();
-                let Some(p) = queued.or_else(|| self.sample_emission_point(f)) else {
+        let t0 = self.clock.t;
+        for f in 0..self.emitter.inflows.len() {
+            let inflow = &self.emitter.inflows[f];
+            let (vel, depth) = (inflow.velocity, inflow.emit_depth);
+            self.emitter.pending[f] += inflow.hydrograph.volume(t0, t0 + dt);
+            let vp = self.emitter.particle_volume(f, self.spacing);
+            while self.emitter.pending[f] >= vp {
+                let Some(p) = self.emitter.next_point(f) else {
                     break;
                 };
-                self.inflows[f].pending -= vp;
-                self.vol_in += vp;
-                self.emitted += 1;
-                let d = self.inflows[f].inflow.emit_depth;
-                self.push_particle(p, vel, rw * vp, d, f64::NAN);
+                self.emitter.pending[f] -= vp;
+                self.clock.vol_in += vp;
+                self.clock.emitted += 1;
+                self.push_particle(p, vel, rw * vp, depth, f64::NAN);
             }
         }
     }
@@ -567,65 +475,72 @@ impl CpuBackend {
         let prm = self.prm;
         let g = prm.gravity as f64;
         let rw = prm.water_density as f64;
-        let n = self.pos.len();
+        let n = self.parts.pos.len();
         // Kick (half) with friction and the restraint; ballistic fall for airborne particles.
         for i in 0..n {
             if self.on_sheet(i) {
-                let d = self.rho[i] / rw;
-                let mut v = self.vel[i] + 0.5 * dt * self.acc[i];
+                let d = self.parts.rho[i] / rw;
+                let mut v = self.parts.vel[i] + 0.5 * dt * self.parts.acc[i];
                 if prm.friction_on != 0 {
-                    v = integrate::manning(v, d, self.manning_at(self.pos[i]), 0.5 * dt, &prm);
+                    v = integrate::manning(
+                        v,
+                        d,
+                        self.manning_at(self.parts.pos[i]),
+                        0.5 * dt,
+                        &prm,
+                    );
                 }
                 if prm.restraint_on != 0 {
                     let m = integrate::Motion {
                         v,
-                        pos: self.pos[i],
-                        prev: self.prev[i],
+                        pos: self.parts.pos[i],
+                        prev: self.parts.prev[i],
                         depth: d,
-                        h: self.h[i],
+                        h: self.parts.h[i],
                     };
                     let (vr, mag) = integrate::restraint(&m, dt, &prm, &self.terrain);
                     v = vr;
-                    self.restraint[i] = mag;
+                    self.parts.restraint[i] = mag;
                 }
-                self.vel[i] = v;
+                self.parts.vel[i] = v;
             } else {
-                self.z[i] += self.vz[i] * dt - 0.5 * g * dt * dt;
-                self.vz[i] -= g * dt;
+                self.parts.z[i] += self.parts.vz[i] * dt - 0.5 * g * dt * dt;
+                self.parts.vz[i] -= g * dt;
             }
         }
         // Drift, with walls, obstacles, NoData cells and open edges.
         let margin = 0.05 * self.spacing;
         let mut gone = vec![false; n];
         for (i, gone) in gone.iter_mut().enumerate() {
-            self.prev[i] = self.pos[i];
-            let mut p = self.pos[i] + self.vel[i] * dt;
-            let mut v = self.vel[i];
+            self.parts.prev[i] = self.parts.pos[i];
+            let mut p = self.parts.pos[i] + self.parts.vel[i] * dt;
+            let mut v = self.parts.vel[i];
             if !integrate::domain_edges(&mut p, &mut v, &prm) {
                 *gone = true;
                 continue;
             }
             integrate::push_out(&mut p, &mut v, &self.obstacles, margin);
             if self.terrain.is_nodata_at(p) {
-                p = self.pos[i];
+                p = self.parts.pos[i];
                 v = -v;
             }
             if self.outflows.iter().any(|o| o.contains(p)) {
                 *gone = true;
             }
-            self.pos[i] = p;
-            self.vel[i] = v;
+            self.parts.pos[i] = p;
+            self.parts.vel[i] = v;
         }
         self.remove(&gone);
         // Falling water joins the sheet where it reaches the surface.
-        for i in 0..self.pos.len() {
+        for i in 0..self.parts.pos.len() {
             if !self.on_sheet(i) {
-                let surface = self.terrain.height_at(self.pos[i]) + self.depth_point(self.pos[i]);
-                if self.z[i] <= surface {
-                    self.z[i] = f64::NAN;
-                    self.vz[i] = 0.0;
-                    self.h[i] = prm.h0 as f64;
-                    self.rho[i] = self.mass[i] / (self.spacing * self.spacing);
+                let surface =
+                    self.terrain.height_at(self.parts.pos[i]) + self.depth_point(self.parts.pos[i]);
+                if self.parts.z[i] <= surface {
+                    self.parts.z[i] = f64::NAN;
+                    self.parts.vz[i] = 0.0;
+                    self.parts.h[i] = prm.h0 as f64;
+                    self.parts.rho[i] = self.parts.mass[i] / (self.spacing * self.spacing);
                 }
             }
         }
@@ -634,25 +549,25 @@ impl CpuBackend {
         self.rebuild_sheet();
         self.density_pass();
         self.forces_pass();
-        for i in 0..self.pos.len() {
+        for i in 0..self.parts.pos.len() {
             if self.on_sheet(i) {
-                let mut v = self.vel[i] + 0.5 * dt * self.acc[i];
+                let mut v = self.parts.vel[i] + 0.5 * dt * self.parts.acc[i];
                 if prm.friction_on != 0 {
                     v = integrate::manning(
                         v,
-                        self.rho[i] / rw,
-                        self.manning_at(self.pos[i]),
+                        self.parts.rho[i] / rw,
+                        self.manning_at(self.parts.pos[i]),
                         0.5 * dt,
                         &prm,
                     );
                 }
-                self.vel[i] = v;
+                self.parts.vel[i] = v;
             }
         }
         self.copy_to_ghosts();
-        self.t += dt;
-        self.step += 1;
-        self.dt_last = dt;
+        self.clock.t += dt;
+        self.clock.step += 1;
+        self.clock.dt_last = dt;
         self.check()
     }
 }
@@ -686,28 +601,28 @@ impl Backend for CpuBackend {
     }
 
     fn time(&self) -> f64 {
-        self.t
+        self.clock.t
     }
 
     fn steps(&self) -> u64 {
-        self.step
+        self.clock.step
     }
 
     fn advance(&mut self, target: f64, max_steps: u64) -> Result<bool, Instability> {
         let mut taken = 0u64;
-        while self.t < target - 1e-12 * target.max(1.0) {
+        while self.clock.t < target - 1e-12 * target.max(1.0) {
             if taken == max_steps {
                 return Ok(false);
             }
             taken += 1;
             let (stable, rate) = self.stable_dt();
-            let remaining = target - self.t;
+            let remaining = target - self.clock.t;
             let dt = match self.fixed_dt {
                 Some(fixed) => {
                     if fixed > stable * 1.0000001 && !self.allow_substep {
                         return Err(Instability {
-                            step: self.step,
-                            t: self.t,
+                            step: self.clock.step,
+                            t: self.clock.t,
                             particle: self.fastest(),
                             quantity: "CFL bound (fixed dt too large)".into(),
                             value: format!("dt = {fixed} s > stable {stable:.4e} s; set time.substep = true or lower time.dt"),
@@ -725,11 +640,11 @@ impl Backend for CpuBackend {
                     dt
                 }
             };
-            self.cfl_last = dt * rate;
+            self.clock.cfl_last = dt * rate;
             if remaining - dt < 1e-12 * target.max(1.0) {
                 let dt = remaining;
                 self.step_once(dt)?;
-                self.t = target;
+                self.clock.t = target;
             } else {
                 self.step_once(dt)?;
             }
@@ -743,15 +658,15 @@ impl Backend for CpuBackend {
         let a = self.spacing * self.spacing;
         let wet = self.prm.wet_depth as f64 * rw;
         let mut st = FrameStats {
-            t: self.t,
-            step: self.step,
-            dt: self.dt_last,
-            emitted: self.emitted,
-            removed: self.removed,
-            volume_initial: self.vol_initial,
-            volume_in: self.vol_in,
-            volume_out: self.vol_out,
-            cfl: self.cfl_last,
+            t: self.clock.t,
+            step: self.clock.step,
+            dt: self.clock.dt_last,
+            emitted: self.clock.emitted,
+            removed: self.clock.removed,
+            volume_initial: self.clock.vol_initial,
+            volume_in: self.clock.vol_in,
+            volume_out: self.clock.vol_out,
+            cfl: self.clock.cfl_last,
             neighbours_min: u32::MAX,
             rho_ratio_min: f64::INFINITY,
             rho_ratio_max: 0.0,
@@ -760,31 +675,33 @@ impl Backend for CpuBackend {
         let (mut sum, mut sum2, mut nwet) = (0.0, 0.0, 0usize);
         let mut speeds = Vec::new();
         let mut nsum = 0u64;
-        for i in 0..self.pos.len() {
-            let bad =
-                !(self.pos[i].is_finite() && self.vel[i].is_finite() && self.rho[i].is_finite());
+        for i in 0..self.parts.pos.len() {
+            let bad = !(self.parts.pos[i].is_finite()
+                && self.parts.vel[i].is_finite()
+                && self.parts.rho[i].is_finite());
             st.nan_count += bad as u64;
-            let v2 = self.vel[i].length_squared();
-            let bed = self.terrain.height_at(self.pos[i]);
+            let v2 = self.parts.vel[i].length_squared();
+            let bed = self.terrain.height_at(self.parts.pos[i]);
             if !self.on_sheet(i) {
                 st.airborne += 1;
-                st.energy += self.mass[i] * (0.5 * (v2 + self.vz[i] * self.vz[i]) + g * self.z[i]);
+                st.energy += self.parts.mass[i]
+                    * (0.5 * (v2 + self.parts.vz[i] * self.parts.vz[i]) + g * self.parts.z[i]);
                 continue;
             }
             st.active += 1;
-            let d = self.rho[i] / rw;
-            st.energy += self.mass[i] * (0.5 * v2 + g * (bed + 0.5 * d));
+            let d = self.parts.rho[i] / rw;
+            st.energy += self.parts.mass[i] * (0.5 * v2 + g * (bed + 0.5 * d));
             st.max_speed = st.max_speed.max(v2.sqrt());
-            if self.rho[i] > wet {
-                sum += self.rho[i];
-                sum2 += self.rho[i] * self.rho[i];
+            if self.parts.rho[i] > wet {
+                sum += self.parts.rho[i];
+                sum2 += self.parts.rho[i] * self.parts.rho[i];
                 nwet += 1;
                 speeds.push(v2.sqrt());
-                st.restraint_mean += self.restraint[i];
-                st.restraint_max = st.restraint_max.max(self.restraint[i]);
-                let r0 = self.mass[i] / a;
-                st.rho_ratio_min = st.rho_ratio_min.min(self.rho[i] / r0);
-                st.rho_ratio_max = st.rho_ratio_max.max(self.rho[i] / r0);
+                st.restraint_mean += self.parts.restraint[i];
+                st.restraint_max = st.restraint_max.max(self.parts.restraint[i]);
+                let r0 = self.parts.mass[i] / a;
+                st.rho_ratio_min = st.rho_ratio_min.min(self.parts.rho[i] / r0);
+                st.rho_ratio_max = st.rho_ratio_max.max(self.parts.rho[i] / r0);
             }
         }
         let counts: Vec<u32> = (0..self.sheet.n_real)
@@ -792,7 +709,7 @@ impl Backend for CpuBackend {
             .map(|k| {
                 density::neighbour_count(
                     self.sheet.pos[k],
-                    self.h[self.sheet.src[k] as usize],
+                    self.parts.h[self.sheet.src[k] as usize],
                     &self.sheet,
                 )
             })
@@ -817,9 +734,9 @@ impl Backend for CpuBackend {
             st.rho_ratio_min = 0.0;
         }
         st.volume = self.volume();
-        let expected = self.vol_initial + self.vol_in - self.vol_out;
+        let expected = self.clock.vol_initial + self.clock.vol_in - self.clock.vol_out;
         st.ledger_error =
-            (st.volume - expected).abs() / (self.vol_initial + self.vol_in).max(1e-300);
+            (st.volume - expected).abs() / (self.clock.vol_initial + self.clock.vol_in).max(1e-300);
         Ok(st)
     }
 
@@ -840,114 +757,24 @@ impl Backend for CpuBackend {
     }
 
     fn save_state(&self) -> crate::error::Result<Vec<u8>> {
-        let mut w = state::Writer(state::MAGIC.to_vec());
-        for v in [
-            self.t,
-            self.dt_last,
-            self.cfl_last,
-            self.vol_initial,
-            self.vol_in,
-            self.vol_out,
-            self.cell,
-        ] {
-            w.f64(v);
-        }
-        for v in [
-            self.step,
-            self.next_id as u64,
-            self.rng,
-            self.emitted,
-            self.removed,
-        ] {
-            w.u64(v);
-        }
-        w.f64s(&self.inflows.iter().map(|f| f.pending).collect::<Vec<_>>());
-        for f in &self.inflows {
-            w.vec2s(&f.queued.iter().copied().collect::<Vec<_>>());
-        }
-        w.u32s(&self.id);
-        for v in [&self.pos, &self.prev, &self.vel, &self.acc] {
-            w.vec2s(v);
-        }
-        for v in [
-            &self.mass,
-            &self.rho,
-            &self.h,
-            &self.omega,
-            &self.z,
-            &self.vz,
-            &self.restraint,
-        ] {
-            w.f64s(v);
-        }
-        Ok(w.0)
+        Ok(codec::encode(&SolverState {
+            clock: self.clock,
+            cell: self.cell,
+            rng: self.emitter.rng,
+            pending: self.emitter.pending.clone(),
+            queued: self
+                .emitter
+                .queued
+                .iter()
+                .map(|q| q.iter().copied().collect())
+                .collect(),
+            particles: self.parts.clone(),
+        }))
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
-        let mut r = state::Reader::new(bytes)?;
-        let mut f = [0.0; 7];
-        for v in f.iter_mut() {
-            *v = r.f64()?;
-        }
-        [
-            self.t,
-            self.dt_last,
-            self.cfl_last,
-            self.vol_initial,
-            self.vol_in,
-            self.vol_out,
-            self.cell,
-        ] = f;
-        self.step = r.u64()?;
-        self.next_id = r.u64()? as u32;
-        self.rng = r.u64()?;
-        self.emitted = r.u64()?;
-        self.removed = r.u64()?;
-        let pending = r.f64s()?;
-        if pending.len() != self.inflows.len() {
-            return Err(format!(
-                "checkpoint has {} inflows, the scene {}",
-                pending.len(),
-                self.inflows.len()
-            ));
-        }
-        for (f, p) in self.inflows.iter_mut().zip(pending) {
-            f.pending = p;
-        }
-        for f in self.inflows.iter_mut() {
-            f.queued = r.vec2s()?.into();
-        }
-        self.id = r.u32s()?;
-        self.pos = r.vec2s()?;
-        self.prev = r.vec2s()?;
-        self.vel = r.vec2s()?;
-        self.acc = r.vec2s()?;
-        self.mass = r.f64s()?;
-        self.rho = r.f64s()?;
-        self.h = r.f64s()?;
-        self.omega = r.f64s()?;
-        self.z = r.f64s()?;
-        self.vz = r.f64s()?;
-        self.restraint = r.f64s()?;
-        r.done()?;
-        let n = self.id.len();
-        let lens = [
-            self.pos.len(),
-            self.prev.len(),
-            self.vel.len(),
-            self.acc.len(),
-            self.mass.len(),
-            self.rho.len(),
-            self.h.len(),
-            self.omega.len(),
-            self.z.len(),
-            self.vz.len(),
-            self.restraint.len(),
-        ];
-        if lens.iter().any(|&l| l != n) {
-            return Err("checkpoint arrays disagree in length".into());
-        }
-        self.rebuild_sheet_with(self.cell);
+        let s = codec::decode(bytes, self.emitter.inflows.len())?;
+        self.restore(s);
         Ok(())
     }
 
@@ -957,165 +784,61 @@ impl Backend for CpuBackend {
 
     fn snapshot(&self) -> crate::error::Result<Snapshot> {
         Ok(Snapshot {
-            id: self.id.clone(),
-            pos: self.pos.clone(),
-            vel: self.vel.clone(),
-            mass: self.mass.clone(),
-            rho: self.rho.clone(),
-            h: self.h.clone(),
-            airborne: self.z.iter().map(|z| !z.is_nan()).collect(),
+            id: self.parts.id.clone(),
+            pos: self.parts.pos.clone(),
+            vel: self.parts.vel.clone(),
+            mass: self.parts.mass.clone(),
+            rho: self.parts.rho.clone(),
+            h: self.parts.h.clone(),
+            airborne: self.parts.z.iter().map(|z| !z.is_nan()).collect(),
         })
     }
 }
 
-/// Everything kept per particle, in particle order: what the GPU backend uploads and downloads,
-/// so that both backends share one initial state, one emission sampler and one checkpoint format.
-#[derive(Debug, Clone, Default)]
-pub struct Particles {
-    pub id: Vec<u32>,
-    pub pos: Vec<DVec2>,
-    pub prev: Vec<DVec2>,
-    pub vel: Vec<DVec2>,
-    pub acc: Vec<DVec2>,
-    pub mass: Vec<f64>,
-    pub rho: Vec<f64>,
-    pub h: Vec<f64>,
-    pub omega: Vec<f64>,
-    /// Height of a falling particle; NaN on the sheet.
-    pub z: Vec<f64>,
-    pub vz: Vec<f64>,
-    pub restraint: Vec<f64>,
-}
-
-impl Particles {
-    pub fn len(&self) -> usize {
-        self.id.len()
-    }
-    pub fn is_empty(&self) -> bool {
-        self.id.is_empty()
-    }
-}
-
-/// The non-particle part of the solver state (time, counters, ledger).
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Clock {
-    pub t: f64,
-    pub step: u64,
-    pub dt_last: f64,
-    pub cfl_last: f64,
-    pub vol_initial: f64,
-    pub vol_in: f64,
-    pub vol_out: f64,
-    pub emitted: u64,
-    pub removed: u64,
-}
-
 impl CpuBackend {
-    /// Moves the particles out (leaving none), e.g. to upload them to the GPU.
-    pub fn take_particles(&mut self) -> Particles {
-        let p = Particles {
-            id: std::mem::take(&mut self.id),
-            pos: std::mem::take(&mut self.pos),
-            prev: std::mem::take(&mut self.prev),
-            vel: std::mem::take(&mut self.vel),
-            acc: std::mem::take(&mut self.acc),
-            mass: std::mem::take(&mut self.mass),
-            rho: std::mem::take(&mut self.rho),
-            h: std::mem::take(&mut self.h),
-            omega: std::mem::take(&mut self.omega),
-            z: std::mem::take(&mut self.z),
-            vz: std::mem::take(&mut self.vz),
-            restraint: std::mem::take(&mut self.restraint),
-        };
-        self.sheet = empty_sheet(&self.prm);
-        p
+    /// The complete state, for another backend to start from (the GPU backend's initial state:
+    /// the reference places the water and balances its masses).
+    pub fn into_state(self) -> SolverState {
+        SolverState {
+            clock: self.clock,
+            cell: self.cell,
+            rng: self.emitter.rng,
+            pending: self.emitter.pending,
+            queued: self
+                .emitter
+                .queued
+                .into_iter()
+                .map(|q| q.into_iter().collect())
+                .collect(),
+            particles: self.parts,
+        }
     }
 
-    /// Replaces the particles (e.g. downloaded from the GPU) and rebuilds the sheet.
+    /// Replaces the whole state (e.g. from a checkpoint) and rebuilds the sheet on its grid.
+    pub fn restore(&mut self, s: SolverState) {
+        self.clock = s.clock;
+        self.cell = s.cell;
+        self.emitter.rng = s.rng;
+        self.emitter.pending = s.pending;
+        self.emitter.queued = s.queued.into_iter().map(Into::into).collect();
+        self.parts = s.particles;
+        self.rebuild_sheet_with(self.cell);
+    }
+
+    /// Replaces the particles (tests: a perturbed state) and rebuilds the sheet.
     pub fn set_particles(&mut self, p: Particles) {
-        self.id = p.id;
-        self.pos = p.pos;
-        self.prev = p.prev;
-        self.vel = p.vel;
-        self.acc = p.acc;
-        self.mass = p.mass;
-        self.rho = p.rho;
-        self.h = p.h;
-        self.omega = p.omega;
-        self.z = p.z;
-        self.vz = p.vz;
-        self.restraint = p.restraint;
+        self.parts = p;
         self.rebuild_sheet();
     }
 
-    pub fn clock(&self) -> Clock {
-        Clock {
-            t: self.t,
-            step: self.step,
-            dt_last: self.dt_last,
-            cfl_last: self.cfl_last,
-            vol_initial: self.vol_initial,
-            vol_in: self.vol_in,
-            vol_out: self.vol_out,
-            emitted: self.emitted,
-            removed: self.removed,
-        }
+    /// The particles, in particle order.
+    pub fn particles(&self) -> &Particles {
+        &self.parts
     }
 
-    pub fn set_clock(&mut self, c: Clock) {
-        self.t = c.t;
-        self.step = c.step;
-        self.dt_last = c.dt_last;
-        self.cfl_last = c.cfl_last;
-        self.vol_initial = c.vol_initial;
-        self.vol_in = c.vol_in;
-        self.vol_out = c.vol_out;
-        self.emitted = c.emitted;
-        self.removed = c.removed;
-    }
-
-    /// Inflow volume asked for but not yet emitted, per inflow.
-    pub fn inflow_pending(&self) -> Vec<f64> {
-        self.inflows.iter().map(|f| f.pending).collect()
-    }
-
-    pub fn set_inflow_pending(&mut self, pending: &[f64]) {
-        for (f, p) in self.inflows.iter_mut().zip(pending) {
-            f.pending = *p;
-        }
-    }
-
-    /// The emission points each inflow has drawn ahead (see [`InflowState::queued`]).
-    pub fn set_emission_queues(&mut self, queues: &[VecDeque<DVec2>]) {
-        for (f, q) in self.inflows.iter_mut().zip(queues) {
-            f.queued.clone_from(q);
-        }
-    }
-
-    pub fn take_emission_queues(&mut self) -> Vec<VecDeque<DVec2>> {
-        self.inflows
-            .iter_mut()
-            .map(|f| std::mem::take(&mut f.queued))
-            .collect()
-    }
-
-    /// The id the next emitted particle gets.
-    pub fn next_id(&self) -> u32 {
-        self.next_id
-    }
-
-    pub fn set_next_id(&mut self, id: u32) {
-        self.next_id = id;
-    }
-
-    /// The fastest rate (c + |v|)/h0 of freshly emitted water, which bounds dt from the start.
-    pub fn emission_rate(&self) -> f64 {
-        let g = self.prm.gravity as f64;
-        let h0 = self.prm.h0 as f64;
-        self.inflows
-            .iter()
-            .map(|f| ((g * f.inflow.emit_depth).sqrt() + f.inflow.velocity.length()) / h0)
-            .fold(0.0, f64::max)
+    /// The emission state (inflows, random stream), for a backend that emits on its own.
+    pub fn emitter(&self) -> &Emitter {
+        &self.emitter
     }
 
     /// Boundary particles (position, Akinci volume).
@@ -1142,9 +865,13 @@ impl CpuBackend {
     }
 
     fn fastest(&self) -> u32 {
-        (0..self.pos.len())
-            .max_by(|&a, &b| self.vel[a].length().total_cmp(&self.vel[b].length()))
-            .map_or(0, |i| self.id[i])
+        (0..self.parts.pos.len())
+            .max_by(|&a, &b| {
+                self.parts.vel[a]
+                    .length()
+                    .total_cmp(&self.parts.vel[b].length())
+            })
+            .map_or(0, |i| self.parts.id[i])
     }
 
     pub fn params(&self) -> &SimParams {
@@ -1154,9 +881,5 @@ impl CpuBackend {
     /// Boundary particles (for tests and `check`).
     pub fn boundary_count(&self) -> usize {
         self.bnd.pos.len()
-    }
-
-    pub fn kernel(&self) -> KernelKind {
-        self.prm.kernel_kind()
     }
 }

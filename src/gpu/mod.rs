@@ -1,4 +1,4 @@
-//! The wgpu backend (DESIGN §5): the whole model resident on the device.
+//! The wgpu backend (docs/architecture.md §5): the whole model resident on the device.
 //!
 //! - [`context`]: adapter selection and the device;
 //! - [`resident`]: the parameter/control blocks, the buffers and the one shared binding table;

@@ -151,3 +151,18 @@ pub const WEST: u32 = 1;
 pub const EAST: u32 = 2;
 pub const SOUTH: u32 = 4;
 pub const NORTH: u32 = 8;
+
+/// The largest smoothing length on the sheet (falling particles excluded), at least `h0`.
+pub fn sheet_hmax(p: &crate::state::Particles, h0: f64) -> f64 {
+    (0..p.len())
+        .filter(|&i| p.on_sheet(i))
+        .map(|i| p.h[i])
+        .fold(h0, f64::max)
+}
+
+/// The neighbour grid's cell: 1.25 × the largest smoothing length on the sheet, kept within
+/// [h0, h_max] (so a step in which h grows by up to 25 % still finds every neighbour in the
+/// cells around). The GPU divides it into `GRID_REACH` finer cells.
+pub fn grid_cell(hmax_on_sheet: f64, prm: &SimParams) -> f64 {
+    (1.25 * hmax_on_sheet).clamp(prm.h0 as f64, prm.h_max as f64)
+}

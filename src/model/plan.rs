@@ -1,4 +1,4 @@
-//! The features a scene uses decide which passes and buffers exist (DESIGN §3): a scene pays only
+//! The features a scene uses decide which passes and buffers exist (docs/architecture.md §3): a scene pays only
 //! for what it uses. Both backends follow this plan; `freshet check` prints it.
 
 use crate::scene::Scene;

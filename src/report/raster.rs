@@ -28,29 +28,3 @@ pub fn asc(grid: &GridSpec, values: &[f64], nodata: f64) -> String {
     }
     s
 }
-
-/// Reads back a grid written by [`asc`] (or any ESRI ASCII grid with square cells), row 0 south.
-pub fn read_asc_values(text: &str) -> Option<(usize, usize, Vec<f64>)> {
-    let mut nx = 0;
-    let mut ny = 0;
-    let mut vals = Vec::new();
-    let mut rows = Vec::new();
-    for line in text.lines() {
-        let mut it = line.split_whitespace();
-        match it.next() {
-            Some("ncols") => nx = it.next()?.parse().ok()?,
-            Some("nrows") => ny = it.next()?.parse().ok()?,
-            Some(k) if k.chars().next()?.is_ascii_alphabetic() => {}
-            Some(_) => rows.push(
-                line.split_whitespace()
-                    .map(|v| v.parse::<f64>().ok())
-                    .collect::<Option<Vec<_>>>()?,
-            ),
-            None => {}
-        }
-    }
-    for r in rows.into_iter().rev() {
-        vals.extend(r);
-    }
-    (vals.len() == nx * ny).then_some((nx, ny, vals))
-}

@@ -349,12 +349,17 @@ impl Scene {
     pub fn estimated_particles(&self) -> u64 {
         let a = self.spacing * self.spacing;
         let water: f64 = self.water.iter().map(|w| w.region.area() / a).sum();
-        let inflow: f64 = self
-            .inflows
+        (water + self.inflow_particles()).ceil() as u64
+    }
+
+    /// Particles the inflows emit by the scene's end (the volume of their hydrographs over
+    /// each one's particle volume).
+    pub fn inflow_particles(&self) -> f64 {
+        let a = self.spacing * self.spacing;
+        self.inflows
             .iter()
             .map(|f| f.hydrograph.volume(0.0, self.spec.time.end) / (f.emit_depth * a))
-            .sum();
-        (water + inflow).ceil() as u64
+            .sum()
     }
 }
 

@@ -1,0 +1,297 @@
+//! The GPU backend: the whole model resident on the device (docs/architecture.md §5).
+//!
+//! The host records batches of steps into one command buffer (at most 64 steps and 8 Mi
+//! particle-steps, so stops and pauses are answered within bounded work); each step is
+//! `step_begin → kick_drift → emit → sort (count, scan, scatter, reorder) → density → forces →
+//! kick`, with dt, the grid size, emission, removal and the finiteness checks decided on the
+//! device. After a batch the host reads back the control block, the batch's dt record and the
+//! emission records (a few hundred bytes): that is the only traffic while stepping, counted by
+//! [`Backend::device_readbacks`]. Statistics, probes and downloads happen per output frame.
+//!
+//! The state (particles, clock, emission) is the backend-free [`crate::state`]: the initial
+//! one comes from the reference, which places the water; emission points are drawn on the host
+//! from the shared [`Emitter`] and queued on the device; checkpoints use the shared codec, so a
+//! checkpoint of one backend resumes on the other.
+//!
+//! Files: `build` (tables, sizes, pipelines), `stepping` (uploads, queues, batches),
+//! `readback` (every device→host copy), `profile` (per-pass timing).
+
+mod build;
+mod profile;
+mod readback;
+mod stepping;
+
+use super::context::GpuContext;
+use super::density::DensityPass;
+use super::emit::{self, EmitPass};
+use super::forces::ForcesPass;
+use super::integrate::IntegratePass;
+use super::probe::ProbePass;
+use super::resident::{
+    BatchHeader, Control, Layouts, Resident, StepParams, HIST_BINS, HIST_LO, HIST_PER_OCTAVE,
+    MAX_DIM, N_ITEMS_OFFSET, STAT_QUANTITIES, STORAGE, T_BASE_OFFSET,
+};
+use super::sort::SortPass;
+use super::stats::StatsPass;
+use crate::backend::{Backend, FrameStats, Instability, Readbacks, Snapshot};
+use crate::error::{Error, Result};
+use crate::model::params::{grid_cell, sheet_hmax};
+use crate::scene::{GridSpec, Scene};
+use crate::state::{codec, Clock, Emitter, Particles, SolverState};
+use glam::DVec2;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Mutex;
+
+const SHEET: f32 = -3.0e38;
+/// Most particle-steps in one batch (1M particles: 8 steps per batch).
+const BATCH_WORK: f64 = 8.0 * 1024.0 * 1024.0;
+/// Grid cells per search radius (`REACH` in common.wgsl).
+const GRID_REACH: u32 = 2;
+
+struct Passes {
+    sort: SortPass,
+    density: DensityPass,
+    forces: ForcesPass,
+    integrate: IntegratePass,
+    stats: StatsPass,
+    probe: ProbePass,
+    emit: EmitPass,
+}
+
+struct ProbeBuffer {
+    buf: wgpu::Buffer,
+    group: wgpu::BindGroup,
+    points: usize,
+}
+
+pub struct GpuBackend {
+    ctx: GpuContext,
+    layouts: Layouts,
+    res: Resident,
+    passes: Passes,
+    /// The inflows' emission state; its `queued` points are the ones drawn ahead for the
+    /// device (the device takes them in order).
+    emitter: Emitter,
+    params: StepParams,
+    /// Kept to rebuild the buffers when the particle capacity grows.
+    tables: build::Tables,
+    emission: build::EmissionPlan,
+    /// Per queue: points written to its device ring and points the device has taken, both
+    /// counted since the last upload. The host queue holds the `written − taken` untaken
+    /// points and any drawn since; only those past `written` are uploaded.
+    written: Vec<u32>,
+    taken: Vec<u32>,
+    /// The device's emission and removal counters restart at every upload; these are their
+    /// values at the last batch, so the clock adds only each batch's increment (the same sums
+    /// in the same order whether or not the run was resumed in between, so a resumed ledger is
+    /// bit-identical too).
+    emitted_seen: Vec<u32>,
+    removed_seen: u32,
+    removed_units_seen: u64,
+    /// Which buffer set holds the current state.
+    parity: usize,
+    /// Live particles after the last batch (an upper bound while a batch runs).
+    n_alive: u32,
+    n_sheet: u32,
+    clock: Clock,
+    batch_max: u32,
+    readbacks: AtomicU64,
+    /// Of those, the ones made while stepping: the end of each batch, and the download and
+    /// re-upload when the particle capacity grows.
+    batch_readbacks: AtomicU64,
+    stepping: AtomicBool,
+    /// Tests: readbacks from this count on fail (`u64::MAX`: never).
+    fail_readbacks_from: AtomicU64,
+    probe: Mutex<Option<ProbeBuffer>>,
+    /// A device error met outside `advance`, reported by the next `advance`.
+    fault: Mutex<Option<String>>,
+}
+
+/// The centres of a grid's cells, row 0 south.
+fn cell_centres(grid: &GridSpec) -> Vec<DVec2> {
+    (0..grid.ny)
+        .flat_map(|j| (0..grid.nx).map(move |i| grid.center(i, j)))
+        .collect()
+}
+
+fn f32x4(a: f64, b: f64, c: f64, d: f64) -> [f32; 4] {
+    [a as f32, b as f32, c as f32, d as f32]
+}
+
+impl GpuBackend {
+    /// The backend on the chosen adapter; a clear error when there is none.
+    pub fn new(scene: &Scene) -> Result<GpuBackend> {
+        let ctx = GpuContext::new()?.ok_or_else(|| {
+            Error::bad(
+                "--backend gpu: no GPU adapter found (install a Vulkan driver, e.g. mesa-vulkan-drivers for lavapipe, or use --backend cpu)",
+            )
+        })?;
+        GpuBackend::with_context(ctx, scene)
+    }
+
+    /// Adapter name, backend and type.
+    pub fn adapter(&self) -> String {
+        self.ctx.describe()
+    }
+
+    /// Blocking readbacks so far (one per batch of steps, plus statistics, probes, downloads).
+    pub fn readbacks(&self) -> u64 {
+        self.readbacks.load(Ordering::Relaxed)
+    }
+
+    /// Makes every device→host readback after the next `after` fail, as a lost device would:
+    /// the tests' way to prove that a failed readback reaches the user and is never replaced
+    /// by an invented value.
+    #[doc(hidden)]
+    pub fn inject_readback_failure(&self, after: u64) {
+        self.fail_readbacks_from
+            .store(self.readbacks() + after, Ordering::SeqCst);
+    }
+
+    /// Bytes of GPU memory the resident buffers take, and per particle slot.
+    pub fn memory(&self) -> (u64, f64) {
+        let total = self.res.sizes.total_bytes();
+        (total, total as f64 / self.res.sizes.capacity.max(1) as f64)
+    }
+}
+
+impl Backend for GpuBackend {
+    fn name(&self) -> String {
+        format!("gpu ({})", self.ctx.describe())
+    }
+
+    fn time(&self) -> f64 {
+        self.clock.t
+    }
+
+    fn steps(&self) -> u64 {
+        self.clock.step
+    }
+
+    fn advance(&mut self, target: f64, max_steps: u64) -> std::result::Result<bool, Instability> {
+        let eps = 1e-12 * target.max(1.0);
+        let mut taken = 0u64;
+        while self.clock.t < target - eps {
+            // A device error outside the batch's scope, or a lost device, stops the run here.
+            let fault = self
+                .fault
+                .lock()
+                .expect("fault lock")
+                .take()
+                .or_else(|| self.ctx.take_fault());
+            if let Some(msg) = fault {
+                return Err(Instability {
+                    step: self.clock.step,
+                    t: self.clock.t,
+                    particle: 0,
+                    quantity: "GPU device".into(),
+                    value: msg,
+                });
+            }
+            if taken >= max_steps {
+                return Ok(false);
+            }
+            let est = if self.clock.dt_last > 0.0 {
+                ((target - self.clock.t) / self.clock.dt_last).ceil() + 1.0
+            } else {
+                self.batch_max as f64
+            };
+            // Batches of at most BATCH_WORK particle-steps, so that a stop or a pause is answered
+            // within a bounded amount of work. (A bound by wall time would make batch
+            // boundaries, and with them the rounding of the landing step, depend on timing.)
+            let by_work = (BATCH_WORK / self.n_alive.max(1) as f64).floor().max(1.0);
+            let budget = (self.batch_max as f64)
+                .min(est)
+                .min(by_work)
+                .min((max_steps - taken) as f64)
+                .max(1.0) as u32;
+            self.stepping.store(true, Ordering::Relaxed);
+            let k = self.batch(target, budget);
+            self.stepping.store(false, Ordering::Relaxed);
+            let k = k?;
+            taken += k as u64;
+            if k == 0 && self.clock.t < target - eps {
+                return Err(Instability {
+                    step: self.clock.step,
+                    t: self.clock.t,
+                    particle: 0,
+                    quantity: "time step".into(),
+                    value: "the device took no step (dt underflow in f32?)".into(),
+                });
+            }
+        }
+        Ok(true)
+    }
+
+    fn stats(&self) -> Result<FrameStats> {
+        self.gpu_stats()
+    }
+
+    fn depth_field(&self, grid: &GridSpec) -> Result<Vec<f64>> {
+        let probed = self.probe_points(&cell_centres(grid))?;
+        Ok(probed.iter().map(|r| r[0] as f64).collect())
+    }
+
+    fn speed_field(&self, grid: &GridSpec) -> Result<Vec<f64>> {
+        let probed = self.probe_points(&cell_centres(grid))?;
+        Ok(probed.iter().map(|r| r[1] as f64).collect())
+    }
+
+    fn depth_at(&self, points: &[DVec2]) -> Result<Vec<f64>> {
+        let probed = self.probe_points(points)?;
+        Ok(probed.iter().map(|r| r[0] as f64).collect())
+    }
+
+    fn snapshot(&self) -> Result<Snapshot> {
+        let p = self.download()?;
+        Ok(Snapshot {
+            airborne: p.z.iter().map(|z| !z.is_nan()).collect(),
+            id: p.id,
+            pos: p.pos,
+            vel: p.vel,
+            mass: p.mass,
+            rho: p.rho,
+            h: p.h,
+        })
+    }
+
+    fn save_state(&self) -> Result<Vec<u8>> {
+        let particles = self.download()?;
+        let prm = &self.params.sim;
+        let hmax = sheet_hmax(&particles, prm.h0 as f64);
+        Ok(codec::encode(&SolverState {
+            clock: self.clock,
+            cell: grid_cell(hmax, prm),
+            rng: self.emitter.rng,
+            pending: self.emitter.pending.clone(),
+            // The points drawn ahead for the device are part of the state: a resumed run
+            // must emit exactly these before it draws new ones.
+            queued: self
+                .emitter
+                .queued
+                .iter()
+                .map(|q| q.iter().copied().collect())
+                .collect(),
+            particles,
+        }))
+    }
+
+    fn device_readbacks(&self) -> Option<Readbacks> {
+        let stepping = self.batch_readbacks.load(Ordering::Relaxed);
+        Some(Readbacks {
+            stepping,
+            outputs: self.readbacks() - stepping,
+        })
+    }
+
+    fn load_state(&mut self, bytes: &[u8]) -> std::result::Result<(), String> {
+        let s = codec::decode(bytes, self.emitter.inflows.len())?;
+        self.clock = s.clock;
+        self.emitter.rng = s.rng;
+        self.emitter.pending = s.pending;
+        // The points the checkpointed run had drawn ahead come back first (the random stream
+        // continues after them).
+        self.emitter.queued = s.queued.into_iter().map(Into::into).collect();
+        self.upload(&s.particles).map_err(|e| e.to_string())
+    }
+}

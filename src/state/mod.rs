@@ -1,0 +1,112 @@
+//! The solver state both backends share, independent of either: the particles, the clock and
+//! ledger, the emission state (random stream, pending volumes, points drawn ahead), and the
+//! checkpoint codec that writes them. The CPU backend steps this state in f64; the GPU backend
+//! uploads it, steps its own f32 copy and downloads it again for checkpoints, so a checkpoint
+//! of either resumes on either.
+
+pub mod codec;
+pub mod emission;
+
+use glam::DVec2;
+
+pub use emission::Emitter;
+
+/// Everything kept per particle, in particle order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Particles {
+    pub id: Vec<u32>,
+    pub pos: Vec<DVec2>,
+    pub prev: Vec<DVec2>,
+    pub vel: Vec<DVec2>,
+    pub acc: Vec<DVec2>,
+    pub mass: Vec<f64>,
+    pub rho: Vec<f64>,
+    pub h: Vec<f64>,
+    pub omega: Vec<f64>,
+    /// Height above datum of a falling particle; NaN on the sheet.
+    pub z: Vec<f64>,
+    pub vz: Vec<f64>,
+    pub restraint: Vec<f64>,
+}
+
+impl Particles {
+    pub fn len(&self) -> usize {
+        self.id.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.id.is_empty()
+    }
+    /// Whether particle `i` is on the water sheet (not falling).
+    pub fn on_sheet(&self, i: usize) -> bool {
+        self.z[i].is_nan()
+    }
+
+    /// Keeps the particles for which `keep` is true, in order.
+    pub fn retain(&mut self, keep: &[bool]) {
+        macro_rules! compact {
+            ($($v:ident),*) => {$(
+                let mut k = 0;
+                self.$v.retain(|_| { let kept = keep[k]; k += 1; kept });
+            )*};
+        }
+        compact!(id, pos, prev, vel, acc, mass, rho, h, omega, z, vz, restraint);
+    }
+
+    /// The lengths of every array agree.
+    pub fn consistent(&self) -> bool {
+        let n = self.id.len();
+        [
+            self.pos.len(),
+            self.prev.len(),
+            self.vel.len(),
+            self.acc.len(),
+            self.mass.len(),
+            self.rho.len(),
+            self.h.len(),
+            self.omega.len(),
+            self.z.len(),
+            self.vz.len(),
+            self.restraint.len(),
+        ]
+        .iter()
+        .all(|&l| l == n)
+    }
+}
+
+/// The non-particle part of the solver state: time, counters and the volume ledger.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Clock {
+    pub t: f64,
+    pub step: u64,
+    pub dt_last: f64,
+    pub cfl_last: f64,
+    pub vol_initial: f64,
+    pub vol_in: f64,
+    pub vol_out: f64,
+    pub emitted: u64,
+    pub removed: u64,
+    /// The id the next particle gets.
+    pub next_id: u32,
+}
+
+impl Clock {
+    /// The volume ledger: |current − (initial + in − out)| / (initial + in).
+    pub fn ledger_error(&self, volume: f64) -> f64 {
+        let expected = self.vol_initial + self.vol_in - self.vol_out;
+        (volume - expected).abs() / (self.vol_initial + self.vol_in).max(1e-300)
+    }
+}
+
+/// One complete solver state: what a checkpoint holds (see [`codec`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SolverState {
+    pub clock: Clock,
+    /// Cell size of the neighbour grid the state was last sorted on (a resumed CPU run
+    /// rebuilds the same grid).
+    pub cell: f64,
+    /// The random stream, pending volumes and points drawn ahead, per inflow.
+    pub rng: u64,
+    pub pending: Vec<f64>,
+    pub queued: Vec<Vec<DVec2>>,
+    pub particles: Particles,
+}
