@@ -8,9 +8,9 @@
 //! the neighbour loops do their full work. Stepping starts after two warm-up steps; the clock
 //! stops after the last batch has completed on the device.
 
+use crate::backend::make_backend;
 use crate::backend::Backend;
-use crate::cli::BackendChoice;
-use crate::commands::make_backend;
+use crate::backend::BackendChoice;
 use crate::error::{Error, Result};
 use crate::gpu::GpuBackend;
 use crate::scene::Scene;

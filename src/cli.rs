@@ -1,6 +1,8 @@
 //! Command-line interface (clap derive).
 
-use clap::{Parser, Subcommand, ValueEnum};
+pub use crate::backend::BackendChoice;
+use crate::run::defaults;
+use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 #[derive(Debug, Parser)]
@@ -12,14 +14,6 @@ use std::path::PathBuf;
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum BackendChoice {
-    /// A GPU adapter if any (software adapters included), else the CPU.
-    Auto,
-    Gpu,
-    Cpu,
 }
 
 #[derive(Debug, Clone, clap::Args)]
@@ -42,7 +36,7 @@ pub struct RunArgs {
     #[arg(long, value_enum)]
     pub backend: Option<BackendChoice>,
     /// Parent directory of run directories.
-    #[arg(long, default_value = "out")]
+    #[arg(long, default_value = defaults::OUT)]
     pub out: PathBuf,
     /// Stop at this simulated time (s).
     #[arg(long)]
@@ -54,13 +48,13 @@ pub struct RunArgs {
     #[arg(long, value_name = "RUN_DIR", conflicts_with = "scene")]
     pub resume: Option<PathBuf>,
     /// Checkpoint every N output frames (0: only by time and at a clean stop).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = defaults::CHECKPOINT_FRAMES)]
     pub checkpoint_every: u64,
     /// ... and at least every M minutes of wall time.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = defaults::CHECKPOINT_MINUTES)]
     pub checkpoint_minutes: f64,
     /// How many checkpoints to keep.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = defaults::KEEP_CHECKPOINTS)]
     pub keep_checkpoints: usize,
 }
 
@@ -111,4 +105,14 @@ pub enum Command {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+}
+
+impl RunArgs {
+    /// `freshet run` with no arguments: what plain `freshet` does.
+    pub fn defaults() -> RunArgs {
+        match Cli::parse_from(["freshet", "run"]).command {
+            Some(Command::Run(a)) => a,
+            _ => unreachable!("`freshet run` parses as the run command"),
+        }
+    }
 }

@@ -1,10 +1,10 @@
 //! One function per command.
 
-use crate::backend::Backend;
-use crate::cli::{BackendChoice, Cli, Command, RunArgs, SceneArgs};
+use crate::backend::BackendChoice;
+use crate::backend::{make_backend, Backend};
+use crate::cli::{Cli, Command, RunArgs, SceneArgs};
 use crate::cpu::CpuBackend;
 use crate::error::{Error, Result};
-use crate::gpu::{GpuBackend, GpuContext};
 use crate::model::plan::Plan;
 use crate::run::{run, Control, Event, RunOptions};
 use crate::scene::{Override, Scene};
@@ -14,21 +14,7 @@ use std::sync::Arc;
 
 pub fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
-        None => cmd_run(RunArgs {
-            scene: None,
-            scene_args: SceneArgs {
-                set: vec![],
-                seed: None,
-            },
-            backend: None,
-            out: "out".into(),
-            until: None,
-            headless: false,
-            resume: None,
-            checkpoint_every: 10,
-            checkpoint_minutes: 10.0,
-            keep_checkpoints: 3,
-        }),
+        None => cmd_run(RunArgs::defaults()),
         Some(Command::Run(a)) => cmd_run(a),
         Some(Command::Check { scene, scene_args }) => cmd_check(&scene, &scene_args),
         Some(Command::Watch { run_dir }) => cmd_watch(&run_dir),
@@ -61,19 +47,6 @@ pub fn load_scene(path: Option<&Path>, args: &SceneArgs) -> Result<Scene> {
     match path {
         Some(p) => Scene::load(p, &overrides),
         None => Scene::builtin_default(&overrides),
-    }
-}
-
-/// The backend a choice resolves to: `gpu` needs an adapter (a clear error without one), `auto`
-/// takes any adapter (software ones included) and falls back to the CPU without one.
-pub fn make_backend(scene: &Scene, choice: BackendChoice) -> Result<Box<dyn Backend>> {
-    match choice {
-        BackendChoice::Cpu => Ok(Box::new(CpuBackend::new(scene))),
-        BackendChoice::Gpu => Ok(Box::new(GpuBackend::new(scene)?)),
-        BackendChoice::Auto => match GpuContext::new()? {
-            Some(ctx) => Ok(Box::new(GpuBackend::with_context(ctx, scene)?)),
-            None => Ok(Box::new(CpuBackend::new(scene))),
-        },
     }
 }
 

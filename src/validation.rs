@@ -1,8 +1,8 @@
 //! Analytic validation (docs/architecture.md §8): runs the shipped validation scenes and measures their error
 //! against the exact solutions of `model::analytic`. Used by `freshet validate` and by the tests.
 
+use crate::backend::BackendChoice;
 use crate::backend::{Backend, FrameStats};
-use crate::cli::BackendChoice;
 use crate::cpu::CpuBackend;
 use crate::error::{Error, Result};
 use crate::model::analytic::{relative_l1, ritter, Stoker, ThackerPlanar, ThackerRadial};
@@ -29,7 +29,7 @@ pub fn simulate(scene: &Scene, t: f64) -> Result<Outcome> {
 
 /// [`simulate`] on the backend `choice` resolves to.
 pub fn simulate_on(scene: &Scene, t: f64, choice: BackendChoice) -> Result<Outcome> {
-    let b = crate::commands::make_backend(scene, choice)?;
+    let b = crate::backend::make_backend(scene, choice)?;
     simulate_with(b, scene, t).map_err(|e| e.with_context(&format!("(scene {})", scene.name)))
 }
 
@@ -268,39 +268,16 @@ pub fn all_cases(
         let s = load(dir, &format!("{name}.toml"), &[])?;
         // At T the exact state equals the initial one, so a run in which nothing moves would
         // pass there: T/2, where the water stands furthest from where it started, is checked
-        // with the same limit.
-        for (k, label) in [(0.5, "T/2"), (1.0, "T")] {
+        // with the same limit. Later periods of the radial bowl are reported.
+        let mut times = vec![(0.5, "T/2", 0.10), (1.0, "T", 0.10)];
+        if !planar {
+            times.extend([(2.0, "2T", f64::INFINITY), (3.0, "3T", f64::INFINITY)]);
+        }
+        for (k, label, limit) in times {
             let o = sim(&s, k * period)?;
             let metric = format!("relative L1 depth at t = {label}");
-            push(
-                case(
-                    name,
-                    &s,
-                    &o,
-                    &metric,
-                    thacker_l1(&o, k * period, planar),
-                    0.10,
-                ),
-                &mut out,
-            );
-        }
-        if !planar {
-            // Later periods, reported (the acceptance limit is set at T).
-            for k in [2.0, 3.0] {
-                let o = sim(&s, k * period)?;
-                let metric = format!("relative L1 depth at t = {k}T");
-                push(
-                    case(
-                        name,
-                        &s,
-                        &o,
-                        &metric,
-                        thacker_l1(&o, k * period, planar),
-                        f64::INFINITY,
-                    ),
-                    &mut out,
-                );
-            }
+            let value = thacker_l1(&o, k * period, planar);
+            push(case(name, &s, &o, &metric, value, limit), &mut out);
         }
     }
     for (file, lim) in [("lake_immersed.toml", 1e-4), ("lake_emerged.toml", 1e-3)] {

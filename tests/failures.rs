@@ -3,6 +3,7 @@
 //! code, a message that says what happened, and `run.json` saying "failed" with the reason.
 
 mod common;
+use common::{only_run_dir, wait_for};
 use freshet::backend::{Backend, FrameStats, Instability, Snapshot};
 use freshet::error::Result;
 use freshet::run::{run, Control, RunOptions};
@@ -10,7 +11,7 @@ use freshet::scene::GridSpec;
 use glam::DVec2;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_freshet")
@@ -20,32 +21,27 @@ fn run_json(run: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap()
 }
 
-fn only_run_dir(out: &Path) -> PathBuf {
-    let v: Vec<PathBuf> = std::fs::read_dir(out)
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.is_dir() && !p.ends_with("lost+found"))
-        .collect();
-    assert_eq!(v.len(), 1, "{v:?}");
-    v.into_iter().next().unwrap()
-}
-
-fn wait_for(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
-    let start = Instant::now();
-    while !f() {
-        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-fn options(out: &Path) -> RunOptions {
-    RunOptions {
+/// Runs `scene` on `backend` into `out` (checkpoints only at the end) and returns its error.
+fn run_expecting_failure(
+    scene: &freshet::scene::Scene,
+    backend: &mut dyn Backend,
+    out: &Path,
+) -> freshet::error::Error {
+    let opts = RunOptions {
         out: out.to_path_buf(),
         checkpoint_frames: 0,
         checkpoint_minutes: 0.0,
         ..Default::default()
-    }
+    };
+    run(
+        scene,
+        backend,
+        &opts,
+        &Control::default(),
+        None,
+        &mut |_| {},
+    )
+    .expect_err("the run must fail")
 }
 
 /// A failed device readback reaches the caller, `run.json` and the exit code, and nothing is
@@ -62,15 +58,7 @@ fn a_failed_gpu_readback_fails_the_run_with_its_own_message() {
     // Some frames go out, then every readback fails, as on a lost device.
     b.inject_readback_failure(12);
     let dir = tempfile::tempdir().unwrap();
-    let e = run(
-        &scene,
-        &mut b,
-        &options(dir.path()),
-        &Control::default(),
-        None,
-        &mut |_| {},
-    )
-    .expect_err("the run must fail");
+    let e = run_expecting_failure(&scene, &mut b, dir.path());
     assert_eq!(e.exit_code(), 1);
     let msg = e.to_string();
     assert!(msg.contains("injected readback failure"), "{msg}");
@@ -145,15 +133,7 @@ fn a_failed_final_download_is_not_a_finished_run() {
     );
     let mut b = FailingSave(freshet::cpu::CpuBackend::new(&scene));
     let dir = tempfile::tempdir().unwrap();
-    let e = run(
-        &scene,
-        &mut b,
-        &options(dir.path()),
-        &Control::default(),
-        None,
-        &mut |_| {},
-    )
-    .expect_err("the run must fail");
+    let e = run_expecting_failure(&scene, &mut b, dir.path());
     assert_eq!(e.exit_code(), 1);
     assert!(e.to_string().contains("download failed (test)"), "{e}");
     let run_dir = only_run_dir(dir.path());
@@ -217,6 +197,17 @@ fn headless(out: &Path, as_nobody: bool) -> Child {
         .unwrap()
 }
 
+/// The run exited 1 saying `said` on stderr, and its run.json says "failed" with `reason`.
+fn assert_failed(o: &std::process::Output, run: &Path, said: &str, reason: &str) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
+    assert!(err.contains(said), "{err}");
+    let meta = run_json(run);
+    assert_eq!(meta["status"], "failed", "{meta}");
+    let error = meta["error"].as_str().unwrap_or("");
+    assert!(error.contains(reason), "{meta}");
+}
+
 fn frames(run: &Path) -> usize {
     std::fs::read_to_string(run.join("stats.jsonl"))
         .map(|s| s.lines().count())
@@ -253,18 +244,7 @@ fn a_run_directory_made_read_only_mid_run_fails_the_run_and_says_so() {
     std::fs::set_permissions(&run, std::fs::Permissions::from_mode(0o555)).unwrap();
     let o = child.wait_with_output().unwrap();
     std::fs::set_permissions(&run, std::fs::Permissions::from_mode(0o755)).unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
-    assert!(err.contains("cannot write"), "{err}");
-    let meta = run_json(&run);
-    assert_eq!(meta["status"], "failed", "{meta}");
-    assert!(
-        meta["error"]
-            .as_str()
-            .unwrap()
-            .contains("Permission denied"),
-        "{meta}"
-    );
+    assert_failed(&o, &run, "cannot write", "Permission denied");
     let w = Command::new(bin())
         .args(["watch", run.to_str().unwrap()])
         .output()
@@ -328,17 +308,11 @@ fn a_full_disk_mid_run_fails_the_run_and_says_so() {
         .stderr(Stdio::null())
         .status();
     let o = child.wait_with_output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
-    assert!(err.contains("No space left on device"), "{err}");
-    let meta = run_json(&run);
-    assert_eq!(meta["status"], "failed", "{meta}");
-    assert!(
-        meta["error"]
-            .as_str()
-            .unwrap()
-            .contains("No space left on device"),
-        "{meta}"
+    assert_failed(
+        &o,
+        &run,
+        "No space left on device",
+        "No space left on device",
     );
 }
 

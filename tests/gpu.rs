@@ -3,8 +3,8 @@
 //! without one; from the same initial state the two backends agree on the shipped scenes.
 
 mod common;
+use freshet::backend::BackendChoice;
 use freshet::backend::{Backend, FrameStats};
-use freshet::cli::BackendChoice;
 use freshet::cpu::CpuBackend;
 use freshet::gpu::{GpuBackend, GpuContext};
 use freshet::model::analytic::Stoker;

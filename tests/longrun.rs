@@ -2,32 +2,14 @@
 //! on the CPU), and `watch` following a live headless run.
 
 mod common;
+use common::{only_run_dir, wait_for};
 use freshet::run::checkpoint;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_freshet")
-}
-
-fn only_run_dir(out: &Path) -> PathBuf {
-    let v: Vec<PathBuf> = std::fs::read_dir(out)
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.is_dir())
-        .collect();
-    assert_eq!(v.len(), 1, "{v:?}");
-    v.into_iter().next().unwrap()
-}
-
-fn wait_for(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
-    let start = Instant::now();
-    while !f() {
-        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(50));
-    }
 }
 
 /// A scene long enough to interrupt: the default scene, run for a while, frames every 0.5 s.

@@ -3,8 +3,8 @@
 //! Fig. 8; falling water, inflows and open edges; the plan only holds what a scene uses.
 
 mod common;
-use common::{backend, backends, scene, scenes_dir};
-use freshet::cli::BackendChoice;
+use common::{backend, backends, scene};
+use freshet::backend::BackendChoice;
 use freshet::cpu::CpuBackend;
 use freshet::model::plan::Plan;
 
@@ -72,12 +72,7 @@ fn run_checked(file: &str, sets: &[&str], until: Option<f64>, on: BackendChoice)
 
 #[test]
 fn every_shipped_scene_keeps_its_invariants() {
-    let mut files: Vec<String> = std::fs::read_dir(scenes_dir())
-        .unwrap()
-        .map(|e| e.unwrap().file_name().into_string().unwrap())
-        .filter(|f| f.ends_with(".toml"))
-        .collect();
-    files.sort();
+    let files = common::shipped_scene_files();
     for name in [
         "ritter",
         "stoker",
@@ -199,12 +194,7 @@ fn obstacles_stop_the_flow_from_passing_through() {
 /// GPU had drawn ahead are part of the state).
 #[test]
 fn every_shipped_scene_resumes_bit_for_bit() {
-    let mut files: Vec<String> = std::fs::read_dir(scenes_dir())
-        .unwrap()
-        .map(|e| e.unwrap().file_name().into_string().unwrap())
-        .filter(|f| f.ends_with(".toml"))
-        .collect();
-    files.sort();
+    let files = common::shipped_scene_files();
     for f in &files {
         if f == "merewether.toml" && common::data_dir().is_none() {
             continue;

@@ -1,7 +1,7 @@
 //! DEM readers on the real data (FRESHET_DATA) and on generated files.
 
 mod common;
-use freshet::scene::terrain::{read_dem, DemOptions};
+use freshet::scene::dem::{read_dem, DemOptions};
 use glam::DVec2;
 
 #[test]

@@ -9,6 +9,8 @@ pub mod density;
 pub mod forces;
 pub mod grid;
 pub mod integrate;
+mod probe;
+mod state;
 
 use crate::backend::{Backend, FrameStats, Instability, Snapshot};
 use crate::model::params::{grid_cell, sheet_hmax, SimParams, EAST, NORTH, SOUTH, WEST};
@@ -343,40 +345,6 @@ impl CpuBackend {
             .map_or(self.prm.manning as f64, |z| z.1)
     }
 
-    /// Sheet depth at a point: Σ_j m_j W(x − x_j, h_j) / ρw.
-    fn depth_point(&self, p: DVec2) -> f64 {
-        let s = &self.sheet;
-        let k = self.prm.kernel_kind();
-        let mut d = 0.0;
-        s.grid.for_each_near(p, |j| {
-            let r = p.distance(s.pos[j]);
-            if r < s.h[j] {
-                d += s.mass[j] * k.w(r, s.h[j]);
-            }
-        });
-        d / self.prm.water_density as f64
-    }
-
-    /// Σ m_j |v_j| W / Σ m_j W at a point: the speed of the water there.
-    fn speed_point(&self, p: DVec2) -> f64 {
-        let s = &self.sheet;
-        let k = self.prm.kernel_kind();
-        let (mut num, mut den) = (0.0, 0.0);
-        s.grid.for_each_near(p, |j| {
-            let r = p.distance(s.pos[j]);
-            if r < s.h[j] {
-                let w = s.mass[j] * k.w(r, s.h[j]);
-                num += w * s.vel[j].length();
-                den += w;
-            }
-        });
-        if den > self.prm.wet_depth as f64 * self.prm.water_density as f64 {
-            num / den
-        } else {
-            0.0
-        }
-    }
-
     /// The largest stable step now: C · min h/(c + |v|), and a quarter of √(h/|a|).
     pub fn stable_dt(&self) -> (f64, f64) {
         let g = self.prm.gravity as f64;
@@ -620,13 +588,13 @@ impl Backend for CpuBackend {
             let dt = match self.fixed_dt {
                 Some(fixed) => {
                     if fixed > stable * 1.0000001 && !self.allow_substep {
-                        return Err(Instability {
-                            step: self.clock.step,
-                            t: self.clock.t,
-                            particle: self.fastest(),
-                            quantity: "CFL bound (fixed dt too large)".into(),
-                            value: format!("dt = {fixed} s > stable {stable:.4e} s; set time.substep = true or lower time.dt"),
-                        });
+                        return Err(Instability::fixed_dt_too_large(
+                            self.clock.step,
+                            self.clock.t,
+                            self.fastest(),
+                            fixed,
+                            stable,
+                        ));
                     }
                     let n = (fixed / stable).ceil().max(1.0);
                     (fixed / n).min(remaining)
@@ -653,91 +621,7 @@ impl Backend for CpuBackend {
     }
 
     fn stats(&self) -> crate::error::Result<FrameStats> {
-        let rw = self.prm.water_density as f64;
-        let g = self.prm.gravity as f64;
-        let a = self.spacing * self.spacing;
-        let wet = self.prm.wet_depth as f64 * rw;
-        let mut st = FrameStats {
-            t: self.clock.t,
-            step: self.clock.step,
-            dt: self.clock.dt_last,
-            emitted: self.clock.emitted,
-            removed: self.clock.removed,
-            volume_initial: self.clock.vol_initial,
-            volume_in: self.clock.vol_in,
-            volume_out: self.clock.vol_out,
-            cfl: self.clock.cfl_last,
-            neighbours_min: u32::MAX,
-            rho_ratio_min: f64::INFINITY,
-            rho_ratio_max: 0.0,
-            ..Default::default()
-        };
-        let (mut sum, mut sum2, mut nwet) = (0.0, 0.0, 0usize);
-        let mut speeds = Vec::new();
-        let mut nsum = 0u64;
-        for i in 0..self.parts.pos.len() {
-            let bad = !(self.parts.pos[i].is_finite()
-                && self.parts.vel[i].is_finite()
-                && self.parts.rho[i].is_finite());
-            st.nan_count += bad as u64;
-            let v2 = self.parts.vel[i].length_squared();
-            let bed = self.terrain.height_at(self.parts.pos[i]);
-            if !self.on_sheet(i) {
-                st.airborne += 1;
-                st.energy += self.parts.mass[i]
-                    * (0.5 * (v2 + self.parts.vz[i] * self.parts.vz[i]) + g * self.parts.z[i]);
-                continue;
-            }
-            st.active += 1;
-            let d = self.parts.rho[i] / rw;
-            st.energy += self.parts.mass[i] * (0.5 * v2 + g * (bed + 0.5 * d));
-            st.max_speed = st.max_speed.max(v2.sqrt());
-            if self.parts.rho[i] > wet {
-                sum += self.parts.rho[i];
-                sum2 += self.parts.rho[i] * self.parts.rho[i];
-                nwet += 1;
-                speeds.push(v2.sqrt());
-                st.restraint_mean += self.parts.restraint[i];
-                st.restraint_max = st.restraint_max.max(self.parts.restraint[i]);
-                let r0 = self.parts.mass[i] / a;
-                st.rho_ratio_min = st.rho_ratio_min.min(self.parts.rho[i] / r0);
-                st.rho_ratio_max = st.rho_ratio_max.max(self.parts.rho[i] / r0);
-            }
-        }
-        let counts: Vec<u32> = (0..self.sheet.n_real)
-            .into_par_iter()
-            .map(|k| {
-                density::neighbour_count(
-                    self.sheet.pos[k],
-                    self.parts.h[self.sheet.src[k] as usize],
-                    &self.sheet,
-                )
-            })
-            .collect();
-        for &c in &counts {
-            st.neighbours_min = st.neighbours_min.min(c);
-            st.neighbours_max = st.neighbours_max.max(c);
-            nsum += c as u64;
-        }
-        if counts.is_empty() {
-            st.neighbours_min = 0;
-        } else {
-            st.neighbours_mean = nsum as f64 / counts.len() as f64;
-        }
-        if nwet > 0 {
-            let mean = sum / nwet as f64;
-            st.density_spread = ((sum2 / nwet as f64 - mean * mean).max(0.0)).sqrt() / mean;
-            st.restraint_mean /= nwet as f64;
-            speeds.sort_by(f64::total_cmp);
-            st.p99_speed = speeds[((speeds.len() - 1) as f64 * 0.99).round() as usize];
-        } else {
-            st.rho_ratio_min = 0.0;
-        }
-        st.volume = self.volume();
-        let expected = self.clock.vol_initial + self.clock.vol_in - self.clock.vol_out;
-        st.ledger_error =
-            (st.volume - expected).abs() / (self.clock.vol_initial + self.clock.vol_in).max(1e-300);
-        Ok(st)
+        Ok(self.frame_stats())
     }
 
     fn depth_field(&self, grid: &GridSpec) -> crate::error::Result<Vec<f64>> {
@@ -757,19 +641,12 @@ impl Backend for CpuBackend {
     }
 
     fn save_state(&self) -> crate::error::Result<Vec<u8>> {
-        Ok(codec::encode(&SolverState {
-            clock: self.clock,
-            cell: self.cell,
-            rng: self.emitter.rng,
-            pending: self.emitter.pending.clone(),
-            queued: self
-                .emitter
-                .queued
-                .iter()
-                .map(|q| q.iter().copied().collect())
-                .collect(),
-            particles: self.parts.clone(),
-        }))
+        Ok(codec::encode(&SolverState::capture(
+            self.clock,
+            self.cell,
+            &self.emitter,
+            self.parts.clone(),
+        )))
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
@@ -792,94 +669,5 @@ impl Backend for CpuBackend {
             h: self.parts.h.clone(),
             airborne: self.parts.z.iter().map(|z| !z.is_nan()).collect(),
         })
-    }
-}
-
-impl CpuBackend {
-    /// The complete state, for another backend to start from (the GPU backend's initial state:
-    /// the reference places the water and balances its masses).
-    pub fn into_state(self) -> SolverState {
-        SolverState {
-            clock: self.clock,
-            cell: self.cell,
-            rng: self.emitter.rng,
-            pending: self.emitter.pending,
-            queued: self
-                .emitter
-                .queued
-                .into_iter()
-                .map(|q| q.into_iter().collect())
-                .collect(),
-            particles: self.parts,
-        }
-    }
-
-    /// Replaces the whole state (e.g. from a checkpoint) and rebuilds the sheet on its grid.
-    pub fn restore(&mut self, s: SolverState) {
-        self.clock = s.clock;
-        self.cell = s.cell;
-        self.emitter.rng = s.rng;
-        self.emitter.pending = s.pending;
-        self.emitter.queued = s.queued.into_iter().map(Into::into).collect();
-        self.parts = s.particles;
-        self.rebuild_sheet_with(self.cell);
-    }
-
-    /// Replaces the particles (tests: a perturbed state) and rebuilds the sheet.
-    pub fn set_particles(&mut self, p: Particles) {
-        self.parts = p;
-        self.rebuild_sheet();
-    }
-
-    /// The particles, in particle order.
-    pub fn particles(&self) -> &Particles {
-        &self.parts
-    }
-
-    /// The emission state (inflows, random stream), for a backend that emits on its own.
-    pub fn emitter(&self) -> &Emitter {
-        &self.emitter
-    }
-
-    /// Boundary particles (position, Akinci volume).
-    pub fn boundary(&self) -> (&[DVec2], &[f64]) {
-        (&self.bnd.pos, &self.bnd.volume)
-    }
-
-    /// Obstacle, outflow and friction-zone regions, as the scene gave them.
-    pub fn regions(&self) -> (&[Region], &[Region], &[(Region, f64)]) {
-        (&self.obstacles, &self.outflows, &self.friction_zones)
-    }
-
-    pub fn terrain(&self) -> &Heightfield {
-        &self.terrain
-    }
-
-    pub fn spacing(&self) -> f64 {
-        self.spacing
-    }
-
-    /// The time-step rule: a fixed dt (if any) and whether it may be sub-stepped.
-    pub fn dt_rule(&self) -> (Option<f64>, bool) {
-        (self.fixed_dt, self.allow_substep)
-    }
-
-    fn fastest(&self) -> u32 {
-        (0..self.parts.pos.len())
-            .max_by(|&a, &b| {
-                self.parts.vel[a]
-                    .length()
-                    .total_cmp(&self.parts.vel[b].length())
-            })
-            .map_or(0, |i| self.parts.id[i])
-    }
-
-    pub fn params(&self) -> &SimParams {
-        &self.prm
-    }
-
-    /// Boundary particles (for tests and `check`).
-    pub fn boundary_count(&self) -> usize {
-        self.bnd.pos.len()
     }
 }

@@ -52,17 +52,25 @@ impl RunOptions {
     }
 }
 
+/// The defaults of `freshet run`'s flags, in one place (the CLI and [`RunOptions`] use them).
+pub mod defaults {
+    pub const OUT: &str = "out";
+    pub const CHECKPOINT_FRAMES: u64 = 10;
+    pub const CHECKPOINT_MINUTES: f64 = 10.0;
+    pub const KEEP_CHECKPOINTS: usize = 3;
+}
+
 impl Default for RunOptions {
     fn default() -> Self {
         RunOptions {
-            out: "out".into(),
+            out: defaults::OUT.into(),
             until: None,
             log: false,
             command: String::new(),
             scene_dir: ".".into(),
-            checkpoint_frames: 10,
-            checkpoint_minutes: 10.0,
-            keep_checkpoints: 3,
+            checkpoint_frames: defaults::CHECKPOINT_FRAMES,
+            checkpoint_minutes: defaults::CHECKPOINT_MINUTES,
+            keep_checkpoints: defaults::KEEP_CHECKPOINTS,
         }
     }
 }

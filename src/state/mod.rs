@@ -97,6 +97,33 @@ impl Clock {
     }
 }
 
+impl SolverState {
+    /// The state of a backend: its clock, grid cell and particles, and the emission state.
+    pub fn capture(clock: Clock, cell: f64, emitter: &Emitter, particles: Particles) -> Self {
+        SolverState {
+            clock,
+            cell,
+            rng: emitter.rng,
+            pending: emitter.pending.clone(),
+            queued: emitter
+                .queued
+                .iter()
+                .map(|q| q.iter().copied().collect())
+                .collect(),
+            particles,
+        }
+    }
+
+    /// Gives the emission state back to `emitter` (the points drawn ahead come first, then
+    /// the random stream continues after them) and returns the rest.
+    pub fn release(self, emitter: &mut Emitter) -> (Clock, f64, Particles) {
+        emitter.rng = self.rng;
+        emitter.pending = self.pending;
+        emitter.queued = self.queued.into_iter().map(Into::into).collect();
+        (self.clock, self.cell, self.particles)
+    }
+}
+
 /// One complete solver state: what a checkpoint holds (see [`codec`]).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SolverState {

@@ -2,7 +2,8 @@
 #![allow(dead_code)]
 
 use freshet::scene::{Override, Scene};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 pub fn scenes_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes")
@@ -33,8 +34,8 @@ pub fn data_dir() -> Option<PathBuf> {
 
 /// The backends to run a backend-generic test on: the CPU, and the GPU when an adapter exists
 /// (under CI an adapter must exist: lavapipe).
-pub fn backends() -> Vec<freshet::cli::BackendChoice> {
-    use freshet::cli::BackendChoice;
+pub fn backends() -> Vec<freshet::backend::BackendChoice> {
+    use freshet::backend::BackendChoice;
     let mut v = vec![BackendChoice::Cpu];
     match freshet::gpu::GpuContext::new() {
         Ok(Some(_)) => v.push(BackendChoice::Gpu),
@@ -53,7 +54,39 @@ pub fn backends() -> Vec<freshet::cli::BackendChoice> {
 /// A backend for `scene`.
 pub fn backend(
     scene: &Scene,
-    choice: freshet::cli::BackendChoice,
+    choice: freshet::backend::BackendChoice,
 ) -> Box<dyn freshet::backend::Backend> {
-    freshet::commands::make_backend(scene, choice).unwrap_or_else(|e| panic!("{choice:?}: {e}"))
+    freshet::backend::make_backend(scene, choice).unwrap_or_else(|e| panic!("{choice:?}: {e}"))
+}
+
+/// Every scene file shipped in scenes/, sorted.
+pub fn shipped_scene_files() -> Vec<String> {
+    let mut files: Vec<String> = std::fs::read_dir(scenes_dir())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|f| f.ends_with(".toml"))
+        .collect();
+    files.sort();
+    files
+}
+
+/// The one run directory under `out`.
+pub fn only_run_dir(out: &Path) -> PathBuf {
+    let v: Vec<PathBuf> = std::fs::read_dir(out)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.is_dir() && !p.ends_with("lost+found"))
+        .collect();
+    assert_eq!(v.len(), 1, "{v:?}");
+    v.into_iter().next().unwrap()
+}
+
+/// Polls `f` until it holds, failing after `timeout`.
+pub fn wait_for(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !f() {
+        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }

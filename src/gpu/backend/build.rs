@@ -299,6 +299,7 @@ impl GpuBackend {
             passes,
             emitter,
             params,
+            fixed_dt: fixed_dt.unwrap_or(0.0),
             tables,
             written: vec![0; inflows],
             taken: vec![0; inflows],

@@ -73,6 +73,8 @@ pub struct GpuBackend {
     /// device (the device takes them in order).
     emitter: Emitter,
     params: StepParams,
+    /// The scene's fixed dt (0: adaptive), for messages (`params` holds it in f32).
+    fixed_dt: f64,
     /// Kept to rebuild the buffers when the particle capacity grows.
     tables: build::Tables,
     emission: build::EmissionPlan,
@@ -259,21 +261,11 @@ impl Backend for GpuBackend {
         let particles = self.download()?;
         let prm = &self.params.sim;
         let hmax = sheet_hmax(&particles, prm.h0 as f64);
-        Ok(codec::encode(&SolverState {
-            clock: self.clock,
-            cell: grid_cell(hmax, prm),
-            rng: self.emitter.rng,
-            pending: self.emitter.pending.clone(),
-            // The points drawn ahead for the device are part of the state: a resumed run
-            // must emit exactly these before it draws new ones.
-            queued: self
-                .emitter
-                .queued
-                .iter()
-                .map(|q| q.iter().copied().collect())
-                .collect(),
-            particles,
-        }))
+        // The points drawn ahead for the device are part of the state: a resumed run must
+        // emit exactly these before it draws new ones.
+        let state =
+            SolverState::capture(self.clock, grid_cell(hmax, prm), &self.emitter, particles);
+        Ok(codec::encode(&state))
     }
 
     fn device_readbacks(&self) -> Option<Readbacks> {
@@ -286,12 +278,8 @@ impl Backend for GpuBackend {
 
     fn load_state(&mut self, bytes: &[u8]) -> std::result::Result<(), String> {
         let s = codec::decode(bytes, self.emitter.inflows.len())?;
-        self.clock = s.clock;
-        self.emitter.rng = s.rng;
-        self.emitter.pending = s.pending;
-        // The points the checkpointed run had drawn ahead come back first (the random stream
-        // continues after them).
-        self.emitter.queued = s.queued.into_iter().map(Into::into).collect();
-        self.upload(&s.particles).map_err(|e| e.to_string())
+        let (clock, _, particles) = s.release(&mut self.emitter);
+        self.clock = clock;
+        self.upload(&particles).map_err(|e| e.to_string())
     }
 }

@@ -260,8 +260,7 @@ impl GpuBackend {
             st.neighbours_mean = q[14] / st.active as f64;
         }
         st.volume = q[15] / rw;
-        let expected = c.vol_initial + c.vol_in - c.vol_out;
-        st.ledger_error = (st.volume - expected).abs() / (c.vol_initial + c.vol_in).max(1e-300);
+        st.ledger_error = c.ledger_error(st.volume);
         Ok(st)
     }
 }

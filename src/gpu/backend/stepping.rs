@@ -321,16 +321,13 @@ impl GpuBackend {
             / self.params.sim.water_density as f64;
         self.removed_units_seen = units;
         if c.err == 1 {
-            return Err(Instability {
-                step: self.clock.step,
-                t: self.clock.t,
-                particle: 0,
-                quantity: "CFL bound (fixed dt too large)".into(),
-                value: format!(
-                    "dt = {} s > stable {:.4e} s; set time.substep = true or lower time.dt",
-                    self.params.fixed_dt, c.stable
-                ),
-            });
+            return Err(Instability::fixed_dt_too_large(
+                self.clock.step,
+                self.clock.t,
+                0,
+                self.fixed_dt,
+                c.stable as f64,
+            ));
         }
         if c.bad_count > 0 {
             let k = c.bad_step.clamp(1, taken.max(1)) as usize;

@@ -4,6 +4,10 @@
 //! Every output method is fallible: a GPU readback can fail (device lost, out of memory), and a
 //! backend must never invent a value in its place; the run loop records the real error.
 
+mod select;
+
+pub use select::{make_backend, BackendChoice};
+
 use crate::error::Result;
 use crate::scene::GridSpec;
 use glam::DVec2;
@@ -67,6 +71,22 @@ pub struct Instability {
     pub particle: u32,
     pub quantity: String,
     pub value: String,
+}
+
+impl Instability {
+    /// A fixed `time.dt` above the stable step, without sub-stepping: the one message both
+    /// backends give.
+    pub fn fixed_dt_too_large(step: u64, t: f64, particle: u32, dt: f64, stable: f64) -> Self {
+        Instability {
+            step,
+            t,
+            particle,
+            quantity: "CFL bound (fixed dt too large)".into(),
+            value: format!(
+                "dt = {dt} s > stable {stable:.4e} s; set time.substep = true or lower time.dt"
+            ),
+        }
+    }
 }
 
 impl From<Instability> for crate::error::Error {

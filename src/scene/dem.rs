@@ -1,0 +1,485 @@
+//! DEM readers: ESRI ASCII grids, GeoTIFF, greyscale PNG heightmaps and NumPy `.npz`, each
+//! into a [`Heightfield`]. A malformed file is refused with the cell, tag or array it is about.
+
+use super::terrain::Heightfield;
+use crate::error::{Error, Result};
+use glam::DVec2;
+use std::io::Read;
+use std::path::Path;
+
+/// Reads a DEM by extension: `.asc`, `.tif`/`.tiff`, `.png`, `.npz`.
+pub fn read_dem(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    let mut hf = match ext.as_str() {
+        "asc" => read_asc(path)?,
+        "tif" | "tiff" => read_geotiff(path)?,
+        "png" => read_png(path, opts)?,
+        "npz" => read_npz(path, opts)?,
+        _ => {
+            return Err(Error::bad(format!(
+                "{}: unknown DEM format '.{ext}' (expected .asc, .tif, .png or .npz)",
+                path.display()
+            )))
+        }
+    };
+    if hf.nx < 2 || hf.ny < 2 {
+        return Err(Error::bad(format!(
+            "{}: a DEM needs at least 2 × 2 cells, this one has {} × {}",
+            path.display(),
+            hf.nx,
+            hf.ny
+        )));
+    }
+    if let Some(k) =
+        hf.z.iter()
+            .zip(&hf.nodata)
+            .position(|(z, &nd)| !nd && !z.is_finite())
+    {
+        return Err(Error::bad(format!(
+            "{}: cell (column {}, row {} from the south) is not a finite number",
+            path.display(),
+            k % hf.nx,
+            k / hf.nx
+        )));
+    }
+    hf.fill_nodata(&path.display().to_string())?;
+    Ok(hf)
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct DemOptions {
+    pub height_scale: Option<f64>,
+    pub height_offset: Option<f64>,
+    pub cell: Option<f64>,
+    pub array: Option<String>,
+}
+
+/// ESRI ASCII grid. Errors name the line (and the cell) at fault.
+pub fn read_asc(path: &Path) -> Result<Heightfield> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::input_io(path, e))?;
+    let p = path.display();
+    let mut lines = text.lines().enumerate().peekable();
+    let mut header = std::collections::HashMap::new();
+    while let Some((_, line)) = lines.peek() {
+        let mut it = line.split_whitespace();
+        let Some(key) = it.next() else {
+            lines.next();
+            continue;
+        };
+        if key.parse::<f64>().is_ok() || key.starts_with('-') {
+            break;
+        }
+        let (ln, line) = lines.next().unwrap();
+        let val = it.next().ok_or_else(|| {
+            Error::bad(format!(
+                "{p}:{}: header key '{key}' has no value: '{line}'",
+                ln + 1
+            ))
+        })?;
+        let v: f64 = val.parse().map_err(|_| {
+            Error::bad(format!(
+                "{p}:{}: header '{key}' value '{val}' is not a number",
+                ln + 1
+            ))
+        })?;
+        header.insert(key.to_ascii_lowercase(), v);
+    }
+    let get = |k: &str| {
+        header
+            .get(k)
+            .copied()
+            .ok_or_else(|| Error::bad(format!("{p}: ESRI ASCII header lacks '{k}'")))
+    };
+    let nx = get("ncols")? as usize;
+    let ny = get("nrows")? as usize;
+    let cell = get("cellsize")?;
+    if cell <= 0.0 || nx == 0 || ny == 0 {
+        return Err(Error::bad(format!(
+            "{p}: header gives ncols {nx}, nrows {ny}, cellsize {cell}: all must be positive"
+        )));
+    }
+    let (x0, y0) = match (header.get("xllcorner"), header.get("xllcenter")) {
+        (Some(&x), _) => (x, get("yllcorner")?),
+        (None, Some(&x)) => (x - 0.5 * cell, get("yllcenter")? - 0.5 * cell),
+        _ => {
+            return Err(Error::bad(format!(
+                "{p}: header lacks 'xllcorner' or 'xllcenter'"
+            )))
+        }
+    };
+    let nodata_value = header.get("nodata_value").copied();
+    let mut z = vec![0.0; nx * ny];
+    let mut nodata = vec![false; nx * ny];
+    let mut row = 0usize;
+    for (ln, line) in lines {
+        let vals: Vec<&str> = line.split_whitespace().collect();
+        if vals.is_empty() {
+            continue;
+        }
+        if row >= ny {
+            return Err(Error::bad(format!(
+                "{p}:{}: more data rows than nrows = {ny}",
+                ln + 1
+            )));
+        }
+        if vals.len() != nx {
+            return Err(Error::bad(format!(
+                "{p}:{}: data row {} has {} values, ncols = {nx}",
+                ln + 1,
+                row + 1,
+                vals.len()
+            )));
+        }
+        let j = ny - 1 - row; // first data row is the northern one
+        for (i, s) in vals.iter().enumerate() {
+            let v: f64 = s.parse().map_err(|_| {
+                Error::bad(format!(
+                    "{p}:{}: cell {} of row {} is '{s}', not a number",
+                    ln + 1,
+                    i + 1,
+                    row + 1
+                ))
+            })?;
+            let k = j * nx + i;
+            if nodata_value.is_some_and(|nd| v == nd) {
+                nodata[k] = true;
+            } else {
+                z[k] = v;
+            }
+        }
+        row += 1;
+    }
+    if row != ny {
+        return Err(Error::bad(format!(
+            "{p}: {row} data rows, nrows = {ny} (file truncated?)"
+        )));
+    }
+    Ok(Heightfield {
+        nx,
+        ny,
+        dx: cell,
+        dy: cell,
+        origin: DVec2::new(x0, y0),
+        z,
+        nodata,
+    })
+}
+
+/// GeoTIFF with int16, uint16 or float32 samples; ModelPixelScale and ModelTiepoint give the
+/// cell size and the corner, the GDAL_NODATA tag the NoData value.
+pub fn read_geotiff(path: &Path) -> Result<Heightfield> {
+    use tiff::decoder::{Decoder, DecodingResult};
+    use tiff::tags::Tag;
+    let p = path.display();
+    let file = std::fs::File::open(path).map_err(|e| Error::input_io(path, e))?;
+    let terr = |e: tiff::TiffError| Error::bad(format!("{p}: not a readable GeoTIFF: {e}"));
+    let mut dec = Decoder::new(std::io::BufReader::new(file)).map_err(terr)?;
+    let (w, h) = dec.dimensions().map_err(terr)?;
+    let (nx, ny) = (w as usize, h as usize);
+    let scale = dec
+        .find_tag(Tag::Unknown(33550))
+        .map_err(terr)?
+        .map(|v| v.into_f64_vec())
+        .transpose()
+        .map_err(terr)?
+        .ok_or_else(|| Error::bad(format!("{p}: no ModelPixelScaleTag (33550): not a GeoTIFF")))?;
+    let tie = dec
+        .find_tag(Tag::Unknown(33922))
+        .map_err(terr)?
+        .map(|v| v.into_f64_vec())
+        .transpose()
+        .map_err(terr)?
+        .ok_or_else(|| Error::bad(format!("{p}: no ModelTiepointTag (33922): not a GeoTIFF")))?;
+    if scale.len() < 2 || tie.len() < 6 || scale[0] <= 0.0 || scale[1] <= 0.0 {
+        return Err(Error::bad(format!(
+            "{p}: malformed georeferencing (pixel scale {scale:?}, tiepoint {tie:?})"
+        )));
+    }
+    let nodata_value: Option<f64> = match dec.find_tag(Tag::Unknown(42113)) {
+        Ok(Some(v)) => v
+            .into_string()
+            .ok()
+            .and_then(|s| s.trim_matches(char::from(0)).trim().parse().ok()),
+        _ => None,
+    };
+    let data: Vec<f64> = match dec.read_image().map_err(terr)? {
+        DecodingResult::I16(v) => v.into_iter().map(f64::from).collect(),
+        DecodingResult::U16(v) => v.into_iter().map(f64::from).collect(),
+        DecodingResult::F32(v) => v.into_iter().map(f64::from).collect(),
+        DecodingResult::F64(v) => v,
+        DecodingResult::I32(v) => v.into_iter().map(f64::from).collect(),
+        _ => {
+            return Err(Error::bad(format!(
+                "{p}: unsupported sample format (int16, uint16, int32, float32, float64 are read)"
+            )))
+        }
+    };
+    if data.len() < nx * ny {
+        return Err(Error::bad(format!(
+            "{p}: image holds {} samples, {nx} × {ny} expected (one band)",
+            data.len()
+        )));
+    }
+    let (dx, dy) = (scale[0], scale[1]);
+    // Tiepoint: raster (i, j) ↦ world (x, y), the top-left corner of that pixel.
+    let x0 = tie[3] - tie[0] * dx;
+    let ytop = tie[4] + tie[1] * dy;
+    let mut z = vec![0.0; nx * ny];
+    let mut nodata = vec![false; nx * ny];
+    for r in 0..ny {
+        let j = ny - 1 - r;
+        for i in 0..nx {
+            let v = data[r * nx + i];
+            if nodata_value.is_some_and(|nd| v == nd) {
+                nodata[j * nx + i] = true;
+            } else {
+                z[j * nx + i] = v;
+            }
+        }
+    }
+    Ok(Heightfield {
+        nx,
+        ny,
+        dx,
+        dy,
+        origin: DVec2::new(x0, ytop - ny as f64 * dy),
+        z,
+        nodata,
+    })
+}
+
+/// Greyscale PNG (16-bit, or 8-bit): height = height_offset + grey · height_scale. The cell size
+/// comes from the scene (`terrain.cell`); the origin is (0, 0).
+pub fn read_png(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
+    let p = path.display();
+    let scale = opts.height_scale.ok_or_else(|| {
+        Error::bad(format!(
+            "{p}: a PNG heightmap needs terrain.height_scale (metres per grey level)"
+        ))
+    })?;
+    let cell = opts
+        .cell
+        .ok_or_else(|| Error::bad(format!("{p}: a PNG heightmap needs terrain.cell (metres)")))?;
+    let file = std::fs::File::open(path).map_err(|e| Error::input_io(path, e))?;
+    let perr = |e: png::DecodingError| Error::bad(format!("{p}: not a readable PNG: {e}"));
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .map_err(perr)?;
+    let info = reader.info();
+    let (nx, ny) = (info.width as usize, info.height as usize);
+    let (color, depth) = (info.color_type, info.bit_depth);
+    if color != png::ColorType::Grayscale {
+        return Err(Error::bad(format!(
+            "{p}: heightmap must be greyscale, this PNG is {color:?}"
+        )));
+    }
+    let mut buf = vec![0u8; reader.output_buffer_size().unwrap_or(0)];
+    let frame = reader.next_frame(&mut buf).map_err(perr)?;
+    let line = frame.line_size;
+    let offset = opts.height_offset.unwrap_or(0.0);
+    let grey = |r: usize, i: usize| -> f64 {
+        match depth {
+            png::BitDepth::Sixteen => {
+                u16::from_be_bytes([buf[r * line + 2 * i], buf[r * line + 2 * i + 1]]) as f64
+            }
+            _ => buf[r * line + i] as f64,
+        }
+    };
+    if !matches!(depth, png::BitDepth::Sixteen | png::BitDepth::Eight) {
+        return Err(Error::bad(format!(
+            "{p}: {depth:?}-bit PNG; 8 or 16 bits expected"
+        )));
+    }
+    let mut hf = Heightfield::from_fn(nx, ny, cell, cell, |_, _| 0.0);
+    for r in 0..ny {
+        for i in 0..nx {
+            hf.z[(ny - 1 - r) * nx + i] = offset + scale * grey(r, i);
+        }
+    }
+    Ok(hf)
+}
+
+/// NumPy `.npz` (the matplotlib Jacksboro sample): an elevation array (row 0 = north) and scalar
+/// `dx`, `dy`, `xmin`, `ymin`. Geographic grids (|xmin| ≤ 180 and dx < 0.1) are converted to
+/// metres at the grid's mean latitude (111 320 m · cos φ per degree east, 110 574 m north).
+pub fn read_npz(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
+    let p = path.display();
+    let file = std::fs::File::open(path).map_err(|e| Error::input_io(path, e))?;
+    let mut zip = zip::ZipArchive::new(file)
+        .map_err(|e| Error::bad(format!("{p}: not a readable .npz (zip) archive: {e}")))?;
+    let mut read = |name: &str| -> Result<Npy> {
+        let mut f = zip
+            .by_name(&format!("{name}.npy"))
+            .map_err(|_| Error::bad(format!("{p}: no array '{name}' in the archive")))?;
+        let mut bytes = Vec::new();
+        f.read_to_end(&mut bytes)
+            .map_err(|e| Error::bad(format!("{p}: array '{name}': {e}")))?;
+        Npy::parse(&bytes).map_err(|e| Error::bad(format!("{p}: array '{name}': {e}")))
+    };
+    let array = opts.array.clone().unwrap_or_else(|| "elevation".into());
+    let elev = read(&array)?;
+    if elev.shape.len() != 2 {
+        return Err(Error::bad(format!(
+            "{p}: array '{array}' has shape {:?}, a 2-D grid expected",
+            elev.shape
+        )));
+    }
+    let scalar = |a: Npy, n: &str| -> Result<f64> {
+        a.data
+            .first()
+            .copied()
+            .ok_or_else(|| Error::bad(format!("{p}: array '{n}' is empty")))
+    };
+    let dx = scalar(read("dx")?, "dx")?;
+    let dy = scalar(read("dy")?, "dy")?;
+    let xmin = scalar(read("xmin")?, "xmin")?;
+    let ymin = scalar(read("ymin")?, "ymin")?;
+    let (ny, nx) = (elev.shape[0], elev.shape[1]);
+    let (mut dxm, mut dym, mut origin) = (dx, dy, DVec2::new(xmin, ymin));
+    if xmin.abs() <= 180.0 && dx < 0.1 {
+        let lat = (ymin + 0.5 * ny as f64 * dy).to_radians();
+        dxm = dx * 111_320.0 * lat.cos();
+        dym = dy * 110_574.0;
+        origin = DVec2::ZERO;
+    }
+    let mut hf = Heightfield::from_fn(nx, ny, dxm, dym, |_, _| 0.0);
+    hf.origin = origin;
+    for r in 0..ny {
+        for i in 0..nx {
+            let k = if elev.fortran { i * ny + r } else { r * nx + i };
+            hf.z[(ny - 1 - r) * nx + i] = elev.data[k];
+        }
+    }
+    Ok(hf)
+}
+
+/// A parsed `.npy` array of any numeric dtype, as f64 (read by npyz).
+struct Npy {
+    shape: Vec<usize>,
+    fortran: bool,
+    data: Vec<f64>,
+}
+
+impl Npy {
+    fn parse(b: &[u8]) -> std::result::Result<Npy, String> {
+        use npyz::{DType, TypeChar};
+        let npy = npyz::NpyFile::new(b).map_err(|e| format!("not a readable .npy array: {e}"))?;
+        let shape = npy
+            .shape()
+            .iter()
+            .map(|&n| usize::try_from(n).map_err(|_| format!("dimension {n} is too large")))
+            .collect::<std::result::Result<Vec<_>, _>>()?;
+        let fortran = npy.order() == npyz::Order::Fortran;
+        let DType::Plain(ts) = npy.dtype() else {
+            return Err(format!(
+                "dtype {} is not a plain number (structured or array dtypes are not elevations)",
+                npy.dtype().descr()
+            ));
+        };
+        let bad = |e: std::io::Error| format!("cannot read the values: {e}");
+        let data: Vec<f64> = match (ts.type_char(), ts.size_field()) {
+            (TypeChar::Float, 8) => npy.into_vec::<f64>().map_err(bad)?,
+            (TypeChar::Float, 4) => conv(npy.into_vec::<f32>().map_err(bad)?),
+            (TypeChar::Int, 1) => conv(npy.into_vec::<i8>().map_err(bad)?),
+            (TypeChar::Int, 2) => conv(npy.into_vec::<i16>().map_err(bad)?),
+            (TypeChar::Int, 4) => conv(npy.into_vec::<i32>().map_err(bad)?),
+            (TypeChar::Int, 8) => npy
+                .into_vec::<i64>()
+                .map_err(bad)?
+                .into_iter()
+                .map(|v| v as f64)
+                .collect(),
+            (TypeChar::Uint, 1) => conv(npy.into_vec::<u8>().map_err(bad)?),
+            (TypeChar::Uint, 2) => conv(npy.into_vec::<u16>().map_err(bad)?),
+            (TypeChar::Uint, 4) => conv(npy.into_vec::<u32>().map_err(bad)?),
+            _ => {
+                return Err(format!(
+                    "unsupported dtype '{ts}' (a numeric dtype expected)"
+                ))
+            }
+        };
+        Ok(Npy {
+            shape,
+            fortran,
+            data,
+        })
+    }
+}
+
+fn conv<T: Into<f64>>(v: Vec<T>) -> Vec<f64> {
+    v.into_iter().map(Into::into).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A `.npy` file with `header` (padded as NumPy does) and `body`.
+    fn npy(header: &str, body: &[u8]) -> Vec<u8> {
+        let mut h = header.to_string();
+        while (10 + h.len() + 1) % 64 != 0 {
+            h.push(' ');
+        }
+        h.push('\n');
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend_from_slice(&(h.len() as u16).to_le_bytes());
+        b.extend_from_slice(h.as_bytes());
+        b.extend_from_slice(body);
+        b
+    }
+
+    #[test]
+    fn npy_reads_numeric_dtypes_and_refuses_malformed_ones_without_panic() {
+        let ok = npy(
+            "{'descr': '<i2', 'fortran_order': False, 'shape': (2, 2), }",
+            &[1, 0, 2, 0, 3, 0, 255, 255],
+        );
+        let a = Npy::parse(&ok).unwrap();
+        assert_eq!(a.shape, vec![2, 2]);
+        assert_eq!(a.data, vec![1.0, 2.0, 3.0, -1.0]);
+        let be = npy(
+            "{'descr': '>f8', 'fortran_order': True, 'shape': (1,), }",
+            &1.5f64.to_be_bytes(),
+        );
+        let a = Npy::parse(&be).unwrap();
+        assert!(a.fortran);
+        assert_eq!(a.data, vec![1.5]);
+        // Each of these once sliced `descr[1..]` or read past the end; now each is an error.
+        for (what, header, body) in [
+            (
+                "empty dtype",
+                "{'descr': '', 'fortran_order': False, 'shape': (1,), }",
+                &[0u8; 8][..],
+            ),
+            (
+                "non-ASCII dtype",
+                "{'descr': 'ü', 'fortran_order': False, 'shape': (1,), }",
+                &[0u8; 8][..],
+            ),
+            (
+                "string dtype",
+                "{'descr': '<U4', 'fortran_order': False, 'shape': (1,), }",
+                &[0u8; 16][..],
+            ),
+            (
+                "truncated body",
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (4,), }",
+                &[0u8; 8][..],
+            ),
+            (
+                "bad shape",
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (x,), }",
+                &[0u8; 8][..],
+            ),
+        ] {
+            let e = Npy::parse(&npy(header, body));
+            assert!(e.is_err(), "{what}: accepted");
+        }
+        assert!(Npy::parse(b"\x93NUMPY").is_err());
+        assert!(Npy::parse(b"").is_err());
+    }
+}
