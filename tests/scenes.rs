@@ -11,7 +11,7 @@ use freshet::model::plan::Plan;
 /// How far the integral of the depth field may be from the particles' volume (relative): the
 /// kernel's mass beyond closed walls and open edges (measured at most 9.2e-3, on the lakes and
 /// the dam breaks, whose water touches the walls).
-const FIELD_VOLUME_TOLERANCE: f64 = 2e-2;
+const FIELD_VOLUME_TOLERANCE: f64 = 1.5e-2;
 
 /// Runs frame by frame and checks the invariants at each frame. Returns mean density spread and
 /// mean p99 speed over frames after the first.
