@@ -184,8 +184,17 @@ fn headless(out: &Path, as_nobody: bool) -> Child {
         "time.output_every=0.25",
     ];
     let mut cmd = if as_nobody {
+        // `nobody` may not reach the build directory (a checkout under /root): run a copy
+        // from beside the output directory, in it.
+        use std::os::unix::fs::PermissionsExt;
+        let parent = out.parent().unwrap();
+        let copy = parent.join("freshet");
+        std::fs::copy(bin(), &copy).unwrap();
+        std::fs::set_permissions(&copy, std::fs::Permissions::from_mode(0o755)).unwrap();
         let mut c = Command::new("setpriv");
-        c.args(["--reuid=65534", "--regid=65534", "--clear-groups", bin()]);
+        c.args(["--reuid=65534", "--regid=65534", "--clear-groups"])
+            .arg(&copy)
+            .current_dir(parent);
         c
     } else {
         Command::new(bin())
