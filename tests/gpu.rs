@@ -230,7 +230,7 @@ fn shipped_scenes_agree_after_200_steps() {
                 ("volume", 1e-6),
                 ("neighbours", 5e-2),
                 ("density spread", 0.25),
-                ("energy", 5e-2),
+                ("energy", 3e-2),
             ]
         } else {
             [
