@@ -85,43 +85,71 @@ fn a_failed_gpu_readback_fails_the_run_with_its_own_message() {
     );
 }
 
-/// A backend whose `save_state` fails (the CPU backend otherwise): the final checkpoint is not
-/// written and the run is not marked finished.
-struct FailingSave(freshet::cpu::CpuBackend);
+/// The CPU backend with a fault: `save_state` fails (a failed download), or `advance` panics
+/// past a time (a bug in the solver).
+struct Faulty {
+    inner: freshet::cpu::CpuBackend,
+    fail_save: bool,
+    panic_after: f64,
+}
 
-impl Backend for FailingSave {
+impl Faulty {
+    fn failing_save(inner: freshet::cpu::CpuBackend) -> Faulty {
+        Faulty {
+            inner,
+            fail_save: true,
+            panic_after: f64::INFINITY,
+        }
+    }
+    fn panicking_after(inner: freshet::cpu::CpuBackend, t: f64) -> Faulty {
+        Faulty {
+            inner,
+            fail_save: false,
+            panic_after: t,
+        }
+    }
+}
+
+impl Backend for Faulty {
     fn name(&self) -> String {
-        "failing-save".into()
+        "faulty".into()
     }
     fn time(&self) -> f64 {
-        self.0.time()
+        self.inner.time()
     }
     fn steps(&self) -> u64 {
-        self.0.steps()
+        self.inner.steps()
     }
     fn advance(&mut self, t: f64, max: u64) -> std::result::Result<bool, Instability> {
-        self.0.advance(t, max)
+        assert!(
+            self.inner.time() < self.panic_after,
+            "a bug in the solver (test)"
+        );
+        self.inner.advance(t, max)
     }
     fn stats(&self) -> Result<FrameStats> {
-        self.0.stats()
+        self.inner.stats()
     }
     fn depth_field(&self, g: &GridSpec) -> Result<Vec<f64>> {
-        self.0.depth_field(g)
+        self.inner.depth_field(g)
     }
     fn speed_field(&self, g: &GridSpec) -> Result<Vec<f64>> {
-        self.0.speed_field(g)
+        self.inner.speed_field(g)
     }
     fn depth_at(&self, p: &[DVec2]) -> Result<Vec<f64>> {
-        self.0.depth_at(p)
+        self.inner.depth_at(p)
     }
     fn snapshot(&self) -> Result<Snapshot> {
-        self.0.snapshot()
+        self.inner.snapshot()
     }
     fn save_state(&self) -> Result<Vec<u8>> {
-        Err(freshet::error::Error::run("download failed (test)"))
+        if self.fail_save {
+            return Err(freshet::error::Error::run("download failed (test)"));
+        }
+        self.inner.save_state()
     }
     fn load_state(&mut self, b: &[u8]) -> std::result::Result<(), String> {
-        self.0.load_state(b)
+        self.inner.load_state(b)
     }
 }
 
@@ -131,7 +159,7 @@ fn a_failed_final_download_is_not_a_finished_run() {
         "default.toml",
         &["time.end=1", "time.output_every=0.5", "time.fields=[]"],
     );
-    let mut b = FailingSave(freshet::cpu::CpuBackend::new(&scene));
+    let mut b = Faulty::failing_save(freshet::cpu::CpuBackend::new(&scene));
     let dir = tempfile::tempdir().unwrap();
     let e = run_expecting_failure(&scene, &mut b, dir.path());
     assert_eq!(e.exit_code(), 1);
@@ -142,6 +170,24 @@ fn a_failed_final_download_is_not_a_finished_run() {
     assert!(freshet::run::checkpoint::list(&run_dir).is_empty());
     // The outputs that do not need the state are complete.
     assert!(run_dir.join("max_depth.asc").is_file() || !scene.spec.output.max_depth);
+}
+
+/// A solver that panics mid-run (a bug, not an input): the run still ends with run.json
+/// "failed" and the panic's message, and exit 1.
+#[test]
+fn a_panic_in_the_solver_is_a_failed_run_on_record() {
+    let scene = common::scene(
+        "default.toml",
+        &["time.end=2", "time.output_every=0.5", "time.fields=[]"],
+    );
+    let mut b = Faulty::panicking_after(freshet::cpu::CpuBackend::new(&scene), 0.6);
+    let dir = tempfile::tempdir().unwrap();
+    let e = run_expecting_failure(&scene, &mut b, dir.path());
+    assert_eq!(e.exit_code(), 1);
+    assert!(e.to_string().contains("a bug in the solver (test)"), "{e}");
+    let meta = run_json(&only_run_dir(dir.path()));
+    assert_eq!(meta["status"], "failed", "{meta}");
+    assert!(meta["error"].as_str().unwrap().contains("internal error"));
 }
 
 /// Under CI an adapter must exist (lavapipe); elsewhere the GPU test is skipped without one.
@@ -505,6 +551,43 @@ fn resume_from_a_checkpoint_with_impossible_lengths_is_bad_input() {
         assert_eq!(o.status.code(), Some(2), "{what}: {err}");
         assert!(err.contains(ckpt.to_str().unwrap()), "{what}: {err}");
         assert!(!err.contains("panicked"), "{what}: {err}");
+    }
+    // A checkpoint that parses but whose max-depth raster does not fit the scene's grid: refused
+    // before anything is touched, so the streams are not truncated, max_depth.asc is not
+    // replaced, and run.json still says the run can be resumed.
+    let mut header: serde_json::Value = serde_json::from_slice(&good[16..16 + header_len]).unwrap();
+    let sections = header["sections"].as_array().unwrap().clone();
+    let k = sections
+        .iter()
+        .position(|s| s[0] == "max_depth")
+        .expect("a max_depth section");
+    let offset: u64 = sections[..k].iter().map(|s| s[1].as_u64().unwrap()).sum();
+    let len = sections[k][1].as_u64().unwrap();
+    header["sections"][k][1] = serde_json::json!(8);
+    let header = serde_json::to_vec(&header).unwrap();
+    let body = &good[16 + header_len..];
+    let mut short_raster = good[..8].to_vec();
+    short_raster.extend_from_slice(&(header.len() as u64).to_le_bytes());
+    short_raster.extend_from_slice(&header);
+    short_raster.extend_from_slice(&body[..offset as usize + 8]);
+    short_raster.extend_from_slice(&body[(offset + len) as usize..]);
+    std::fs::write(&ckpt, &short_raster).unwrap();
+    let before: Vec<Vec<u8>> = ["stats.jsonl", "max_depth.asc", "run.json"]
+        .iter()
+        .map(|f| std::fs::read(run.join(f)).unwrap())
+        .collect();
+    let o = Command::new(bin())
+        .args(["run", "--resume", run.to_str().unwrap(), "--headless"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "short raster: {err}");
+    assert!(err.contains("max-depth raster"), "{err}");
+    for (f, b) in ["stats.jsonl", "max_depth.asc", "run.json"]
+        .iter()
+        .zip(before)
+    {
+        assert_eq!(std::fs::read(run.join(f)).unwrap(), b, "{f} was changed");
     }
 }
 

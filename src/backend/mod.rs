@@ -56,7 +56,8 @@ pub struct FrameStats {
 /// Device→host readbacks of a GPU backend.
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
 pub struct Readbacks {
-    /// One per batch of steps.
+    /// While stepping: one per batch of steps, plus the download and re-upload when the
+    /// particle capacity grows.
     pub stepping: u64,
     /// Statistics, probes (fields, gauges, the dashboard map) and downloads.
     pub outputs: u64,

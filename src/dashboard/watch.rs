@@ -134,7 +134,12 @@ impl Watcher {
                 message: meta["error"].as_str().map(str::to_string),
                 dir: self.dir.clone(),
             });
-        } else if let Some(pid) = self.dead_writer(&meta) {
+        } else if let Some(pid) = self.dead_writer(&meta).filter(|_| {
+            // Read again: the writer may have recorded its status and exited since the read
+            // above.
+            self.run_json()
+                .is_some_and(|m| m["status"].as_str().unwrap_or("running") == "running")
+        }) {
             // Killed, or unable to write even its final status: say so rather than wait.
             self.done = true;
             out.push(Event::Done {

@@ -57,9 +57,14 @@ pub(super) fn open(
     match resume {
         None => {
             let dir = make_run_dir(&opts.out, &scene.name)?;
-            let scene_toml = toml::to_string(&scene.spec)
-                .map_err(|e| Error::run(format!("cannot serialise the scene: {e}")))?;
-            write_atomic(&dir.join("scene.toml"), scene_toml.as_bytes())?;
+            let written = toml::to_string(&scene.spec)
+                .map_err(|e| Error::run(format!("cannot serialise the scene: {e}")))
+                .and_then(|text| write_atomic(&dir.join("scene.toml"), text.as_bytes()));
+            if let Err(e) = written {
+                // Nothing half-made: a run directory without its scene is no run.
+                let _ = std::fs::remove_dir_all(&dir);
+                return Err(e);
+            }
             Ok((dir, None))
         }
         Some(r) => {

@@ -235,7 +235,9 @@ impl Progress {
 
 /// Runs `scene` on `backend` to the end (or until stopped), writing the run directory. With
 /// `resume`, continues that run directory from its checkpoint instead of starting a new one.
-/// Whatever happens once the directory exists, `run.json` ends with the true status.
+/// Once `run.json` says "running", whatever happens (an error, an instability, a panic in the
+/// solver) it ends with the true status; a resume whose checkpoint does not fit is refused
+/// before anything in the directory is touched.
 pub fn run(
     scene: &Scene,
     backend: &mut dyn Backend,
@@ -248,8 +250,19 @@ pub fn run(
     let (dir, checkpoint) = dir::open(scene, backend, opts, resume)?;
     let record = RunRecord::new(&dir, scene, &backend.name(), opts, end);
     let mut progress = Progress::after(checkpoint.as_ref());
-    record.write(&Outcome::running(progress.wall_before))?;
     let events = RefCell::new(events);
+    let mut outputs = match outputs::standard(scene, &dir, opts, &events) {
+        Ok(o) => o,
+        Err(e) => {
+            let _ = record.write(&Outcome::failed(&e.to_string(), progress.wall_before));
+            return Err(e);
+        }
+    };
+    if let Some(c) = &checkpoint {
+        check_sections(&outputs, c)
+            .map_err(|e| e.with_context(&format!("(nothing in {} was changed)", dir.display())))?;
+    }
+    record.write(&Outcome::running(progress.wall_before))?;
     (events.borrow_mut())(Event::Started(RunHeader {
         scene: scene.name.clone(),
         backend: backend.name(),
@@ -263,14 +276,15 @@ pub fn run(
         control,
         end,
     };
-    let mut outputs = Vec::new();
-    let stepped = session.drive(
-        backend,
-        &mut outputs,
-        checkpoint.as_ref(),
-        &events,
-        &mut progress,
-    );
+    let stepped = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        session.drive(backend, &mut outputs, checkpoint.as_ref(), &mut progress)
+    }))
+    .unwrap_or_else(|panic| {
+        Err(Error::run(format!(
+            "internal error: {}",
+            panic_text(&panic)
+        )))
+    });
     let (status, result) = finish(&mut outputs, stepped, progress.last.as_ref());
     drop(outputs);
     let message = result.as_ref().err().map(ToString::to_string);
@@ -294,6 +308,25 @@ pub fn run(
         status: status.into(),
         dir,
     })
+}
+
+/// Each output's checkpointed section fits it (checked before any output restores anything).
+fn check_sections(outputs: &[Box<dyn Output + '_>], c: &checkpoint::Checkpoint) -> Result<()> {
+    for o in outputs {
+        if let Some(bytes) = c.section(o.name()) {
+            o.check(bytes)?;
+        }
+    }
+    Ok(())
+}
+
+/// The message of a caught panic.
+fn panic_text(panic: &Box<dyn std::any::Any + Send>) -> String {
+    panic
+        .downcast_ref::<String>()
+        .cloned()
+        .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_else(|| "a panic without a message".into())
 }
 
 /// Finishes every output, whatever happened (the first error is the run's), and names the
@@ -329,27 +362,24 @@ struct Session<'a> {
 }
 
 impl Session<'_> {
-    /// Builds and restores the outputs, steps through the targets, and keeps a checkpoint of
+    /// Restores the outputs (resuming), steps through the targets, and keeps a checkpoint of
     /// the state reached: to resume from after a stop, to extend or compare a finished run.
-    fn drive<'e, 'f: 'e>(
+    fn drive(
         &self,
         backend: &mut dyn Backend,
-        outputs: &mut Vec<Box<dyn Output + 'e>>,
+        outputs: &mut Vec<Box<dyn Output + '_>>,
         checkpoint: Option<&checkpoint::Checkpoint>,
-        events: &'e outputs::Events<'f>,
         progress: &mut Progress,
     ) -> Result<Stop> {
-        *outputs = outputs::standard(
-            self.scene,
-            self.dir,
-            self.opts,
-            checkpoint.is_none(),
-            events,
-        )?;
         if let Some(c) = checkpoint {
             for o in outputs.iter_mut() {
                 if let Some(bytes) = c.section(o.name()) {
-                    o.restore(bytes)?;
+                    if let Err(e) = o.restore(bytes) {
+                        // Half-restored outputs must not finish (a zero raster over the
+                        // real one): none of them does.
+                        outputs.clear();
+                        return Err(e);
+                    }
                 }
             }
         }

@@ -26,7 +26,18 @@ pub struct Outcome<'a> {
     pub readbacks: Option<Readbacks>,
 }
 
-impl Outcome<'_> {
+impl<'a> Outcome<'a> {
+    /// A run that could not start its outputs.
+    pub fn failed(error: &'a str, wall_s: f64) -> Outcome<'a> {
+        Outcome {
+            status: "failed",
+            wall_s,
+            last: None,
+            error: Some(error),
+            readbacks: None,
+        }
+    }
+
     /// A run under way.
     pub fn running(wall_s: f64) -> Outcome<'static> {
         Outcome {

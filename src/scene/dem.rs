@@ -373,6 +373,17 @@ impl Npy {
             .iter()
             .map(|&n| usize::try_from(n).map_err(|_| format!("dimension {n} is too large")))
             .collect::<std::result::Result<Vec<_>, _>>()?;
+        // The element count, checked: a header may claim any shape.
+        let n = shape
+            .iter()
+            .try_fold(1usize, |a, &d| a.checked_mul(d))
+            .ok_or_else(|| format!("shape {shape:?} is too large"))?;
+        if n > b.len() {
+            return Err(format!(
+                "truncated: shape {shape:?} needs {n} values, the array has {} bytes",
+                b.len()
+            ));
+        }
         let fortran = npy.order() == npyz::Order::Fortran;
         let DType::Plain(ts) = npy.dtype() else {
             return Err(format!(
@@ -473,6 +484,11 @@ mod tests {
             (
                 "bad shape",
                 "{'descr': '<f8', 'fortran_order': False, 'shape': (x,), }",
+                &[0u8; 8][..],
+            ),
+            (
+                "huge shape",
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (4294967296, 4294967296), }",
                 &[0u8; 8][..],
             ),
         ] {

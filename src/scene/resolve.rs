@@ -28,13 +28,19 @@ fn resolve_path(base: &Path, raw: &str, ctx: &Ctx, key: &str) -> Result<PathBuf>
 }
 
 /// Files matching a path whose last component may be a shell pattern (`houses/*.csv`), sorted;
-/// a path without one is itself.
+/// a name without `*`, `?` or `[` is the file itself. The directory part is taken literally
+/// (a scene in `floods [2024]/` is not a pattern).
 fn glob(p: &Path) -> std::result::Result<Vec<PathBuf>, String> {
-    let text = p.to_string_lossy();
-    if !text.contains(['*', '?', '[']) {
+    let name = p
+        .file_name()
+        .map(|n| n.to_string_lossy())
+        .unwrap_or_default();
+    if !name.contains(['*', '?', '[']) {
         return Ok(vec![p.to_path_buf()]);
     }
-    let mut v = glob::glob(&text)
+    let dir = p.parent().unwrap_or(Path::new("."));
+    let pattern = format!("{}/{name}", glob::Pattern::escape(&dir.to_string_lossy()));
+    let mut v = glob::glob(&pattern)
         .map_err(|e| format!("bad file pattern: {e}"))?
         .collect::<std::result::Result<Vec<_>, _>>()
         .map_err(|e| format!("cannot list {}: {e}", e.path().display()))?;

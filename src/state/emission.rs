@@ -77,7 +77,7 @@ impl Emitter {
 
     /// Volume of one particle of inflow `f` at particle spacing `spacing`.
     pub fn particle_volume(&self, f: usize, spacing: f64) -> f64 {
-        self.inflows[f].emit_depth * spacing * spacing
+        self.inflows[f].emit_depth * (spacing * spacing)
     }
 
     /// The fastest rate (c + |v|)/h0 of freshly emitted water, which bounds dt from the start.

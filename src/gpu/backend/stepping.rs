@@ -154,21 +154,35 @@ impl GpuBackend {
         }
         let total: usize = e.queued.iter().map(|q| q.len()).sum();
         self.reserve(self.n_alive as usize + total)?;
-        for (f, q) in self.emitter.queued.iter().enumerate() {
-            // Only the points past what the ring already holds go up, each in its ring slot.
+        for f in 0..self.emitter.inflows.len() {
+            self.rebase_ring(f, cap as u32);
+            let q = &self.emitter.queued[f];
+            // Only the points past what the ring already holds go up, in at most two runs of
+            // slots (the ring wraps once at most).
             let on_device = (self.written[f] - self.taken[f]) as usize;
             if q.len() == on_device {
                 continue;
             }
             let first = self.emission.layout.queue_first[f] as u64;
+            let start = (self.written[f] as usize) % cap;
+            let new: Vec<f32> = q
+                .iter()
+                .skip(on_device)
+                .flat_map(|p| [p.x as f32, p.y as f32])
+                .collect();
+            let before_wrap = (2 * (cap - start)).min(new.len());
             let queue = &self.ctx.queue;
-            for (k, p) in q.iter().enumerate().skip(on_device) {
-                let slot = (self.taken[f] as u64 + k as u64) % cap as u64;
-                let xy = [p.x as f32, p.y as f32];
+            let at_slot = |slot: usize| 4 * (first + 2 * slot as u64);
+            queue.write_buffer(
+                &self.res.emit,
+                at_slot(start),
+                bytemuck::cast_slice(&new[..before_wrap]),
+            );
+            if before_wrap < new.len() {
                 queue.write_buffer(
                     &self.res.emit,
-                    4 * (first + 2 * slot),
-                    bytemuck::cast_slice(&xy),
+                    at_slot(0),
+                    bytemuck::cast_slice(&new[before_wrap..]),
                 );
             }
             self.written[f] = self.taken[f] + q.len() as u32;
@@ -176,6 +190,26 @@ impl GpuBackend {
             queue.write_buffer(&self.res.emit, at + 4 * 9, &self.written[f].to_le_bytes());
         }
         Ok(total as u32)
+    }
+
+    /// Keeps a ring's counters small: once the device has taken a whole ring's worth, both
+    /// counters move back by whole rings (same slots, since the slot is the count modulo the
+    /// ring), and the emitted count restarts, so none of the u32 counters can wrap in a long
+    /// run. Between batches, where the device is idle.
+    fn rebase_ring(&mut self, f: usize, cap: u32) {
+        if self.taken[f] < cap {
+            return;
+        }
+        let shift = self.taken[f] / cap * cap;
+        self.taken[f] -= shift;
+        self.written[f] -= shift;
+        self.emitted_seen[f] = 0;
+        let at = 4 * (emit::RECORD * f) as u64 + 4 * 10;
+        self.ctx.queue.write_buffer(
+            &self.res.emit,
+            at,
+            bytemuck::cast_slice(&[self.taken[f], 0]),
+        );
     }
 
     /// Takes the emission records read back after a batch: consumed points leave the queues;

@@ -1,6 +1,6 @@
 //! `gauges.csv`: depth and water level at each gauge of the scene, per output frame.
 
-use super::{restore_len, save_len, Output, Sample};
+use super::{check_len, restore_len, save_len, Output, Sample};
 use crate::error::Result;
 use crate::report::LineStream;
 use crate::scene::Scene;
@@ -16,9 +16,11 @@ pub struct Gauges {
 }
 
 impl Gauges {
-    /// Opens the stream; a fresh run writes the header `t,<name>_depth,<name>_level,…`.
-    pub fn create(dir: &Path, scene: &Scene, fresh: bool) -> Result<Gauges> {
+    /// Opens the stream, with the header `t,<name>_depth,<name>_level,…` when the file is new
+    /// or empty (a resumed run whose `gauges.csv` was lost starts a whole one).
+    pub fn create(dir: &Path, scene: &Scene) -> Result<Gauges> {
         let path = dir.join("gauges.csv");
+        let fresh = std::fs::metadata(&path).map_or(true, |m| m.len() == 0);
         let cols: Vec<String> = scene
             .gauges
             .iter()
@@ -55,6 +57,10 @@ impl Output for Gauges {
 
     fn save(&self) -> Vec<u8> {
         save_len(&self.path)
+    }
+
+    fn check(&self, bytes: &[u8]) -> Result<()> {
+        check_len(&self.path, bytes)
     }
 
     fn restore(&mut self, bytes: &[u8]) -> Result<()> {

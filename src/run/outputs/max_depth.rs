@@ -33,13 +33,9 @@ impl Output for MaxDepth {
         if at.stats.is_none() {
             return Ok(());
         }
+        // (A non-finite depth comes from non-finite particles, which the loop's health check
+        // reports, with the step and the count, once every output has its frame.)
         let depth = at.depth()?;
-        if let Some(k) = depth.iter().position(|d| !d.is_finite()) {
-            return Err(Error::run(format!(
-                "max depth: the depth field at t = {} s has {} in cell {k}",
-                at.t, depth[k]
-            )));
-        }
         for (m, d) in self.max.iter_mut().zip(depth) {
             *m = m.max(*d);
         }
@@ -57,7 +53,7 @@ impl Output for MaxDepth {
         self.max.iter().flat_map(|v| v.to_le_bytes()).collect()
     }
 
-    fn restore(&mut self, bytes: &[u8]) -> Result<()> {
+    fn check(&self, bytes: &[u8]) -> Result<()> {
         if bytes.len() != 8 * self.max.len() {
             return Err(Error::bad(format!(
                 "checkpoint: the max-depth raster has {} bytes, the scene's field grid needs {}",
@@ -65,6 +61,11 @@ impl Output for MaxDepth {
                 8 * self.max.len()
             )));
         }
+        Ok(())
+    }
+
+    fn restore(&mut self, bytes: &[u8]) -> Result<()> {
+        self.check(bytes)?;
         for (m, c) in self.max.iter_mut().zip(bytes.chunks_exact(8)) {
             *m = f64::from_le_bytes(c.try_into().expect("8 bytes"));
         }

@@ -86,6 +86,11 @@ pub trait Output {
     fn save(&self) -> Vec<u8> {
         vec![]
     }
+    /// Whether [`Output::save`]'s bytes from a checkpoint fit this output; no side effects
+    /// (every section is checked before any is restored).
+    fn check(&self, _bytes: &[u8]) -> Result<()> {
+        Ok(())
+    }
     /// Restores [`Output::save`]'s bytes when a run resumes.
     fn restore(&mut self, _bytes: &[u8]) -> Result<()> {
         Ok(())
@@ -100,12 +105,11 @@ pub fn standard<'e, 'f: 'e>(
     scene: &Scene,
     dir: &Path,
     opts: &RunOptions,
-    fresh: bool,
     events: &'e Events<'f>,
 ) -> Result<Vec<Box<dyn Output + 'e>>> {
     let mut v: Vec<Box<dyn Output + 'e>> = vec![Box::new(StatsStream::create(dir)?)];
     if !scene.gauges.is_empty() {
-        v.push(Box::new(Gauges::create(dir, scene, fresh)?));
+        v.push(Box::new(Gauges::create(dir, scene)?));
     }
     if !scene.spec.time.fields.is_empty() {
         v.push(Box::new(DepthFields::create(dir, scene)?));
@@ -127,15 +131,23 @@ pub(crate) fn save_len(path: &Path) -> Vec<u8> {
     len.to_le_bytes().to_vec()
 }
 
-pub(crate) fn restore_len(path: &Path, bytes: &[u8]) -> Result<()> {
-    let len = <[u8; 8]>::try_from(bytes)
+fn section_len(path: &Path, bytes: &[u8]) -> Result<u64> {
+    <[u8; 8]>::try_from(bytes)
         .map(u64::from_le_bytes)
         .map_err(|_| {
             crate::error::Error::bad(format!(
                 "checkpoint: the section for {} is not a length",
                 path.display()
             ))
-        })?;
+        })
+}
+
+pub(crate) fn check_len(path: &Path, bytes: &[u8]) -> Result<()> {
+    section_len(path, bytes).map(|_| ())
+}
+
+pub(crate) fn restore_len(path: &Path, bytes: &[u8]) -> Result<()> {
+    let len = section_len(path, bytes)?;
     if path.exists() {
         let f = std::fs::OpenOptions::new()
             .write(true)

@@ -1,7 +1,7 @@
 //! `stats.jsonl`: one JSON line of [`crate::backend::FrameStats`] per output frame, with the
 //! stepping rate and the wall time.
 
-use super::{restore_len, save_len, Output, Sample};
+use super::{check_len, restore_len, save_len, Output, Sample};
 use crate::error::Result;
 use crate::report::LineStream;
 use serde_json::json;
@@ -37,6 +37,10 @@ impl Output for StatsStream {
 
     fn save(&self) -> Vec<u8> {
         save_len(&self.path)
+    }
+
+    fn check(&self, bytes: &[u8]) -> Result<()> {
+        check_len(&self.path, bytes)
     }
 
     fn restore(&mut self, bytes: &[u8]) -> Result<()> {
