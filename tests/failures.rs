@@ -606,3 +606,35 @@ fn a_depth_map_with_overflowing_dimensions_is_refused() {
     b2.extend_from_slice(&[0u8; 16]);
     assert!(MapLayers::from_bytes(&b2).is_none());
 }
+
+/// A DEM header or a procedural terrain asking for 10¹² cells: refused with exit 2 before
+/// anything is allocated (both aborted on a failed allocation before).
+#[test]
+fn oversized_terrains_are_refused_before_allocating() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("big.asc"),
+        "ncols 1000000\nnrows 1000000\nxllcorner 0\nyllcorner 0\ncellsize 1\n1 2 3\n",
+    )
+    .unwrap();
+    let water =
+        "[particles]\nspacing = 1.0\n[[water]]\nregion = { rect = [0, 0, 10, 10] }\ndepth = 1.0\n";
+    for (name, terrain, expect) in [
+        (
+            "dem.toml",
+            "[terrain]\nkind = \"file\"\npath = \"big.asc\"\n",
+            "big.asc: header: a grid of 1000000 × 1000000 cells",
+        ),
+        (
+            "flat.toml",
+            "[terrain]\nkind = \"flat\"\nsize = [1e6, 1e6]\ncell = 0.001\n",
+            "flat.toml:4:8: terrain.cell",
+        ),
+    ] {
+        std::fs::write(dir.path().join(name), format!("{terrain}{water}")).unwrap();
+        let o = freshet_in(dir.path(), &["check", name]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(expect), "{name}: {err}");
+    }
+}

@@ -1,7 +1,7 @@
 //! DEM readers: ESRI ASCII grids, GeoTIFF, greyscale PNG heightmaps and NumPy `.npz`, each
 //! into a [`Heightfield`]. A malformed file is refused with the cell, tag or array it is about.
 
-use super::terrain::Heightfield;
+use super::terrain::{check_grid_size, Heightfield};
 use crate::error::{Error, Result};
 use glam::DVec2;
 use std::io::Read;
@@ -112,6 +112,7 @@ pub fn read_asc(path: &Path) -> Result<Heightfield> {
         }
     };
     let nodata_value = header.get("nodata_value").copied();
+    check_grid_size(nx, ny, &format!("{p}: header"))?;
     let mut z = vec![0.0; nx * ny];
     let mut nodata = vec![false; nx * ny];
     let mut row = 0usize;
@@ -218,6 +219,7 @@ pub fn read_geotiff(path: &Path) -> Result<Heightfield> {
             )))
         }
     };
+    check_grid_size(nx, ny, &format!("{p}: ImageWidth × ImageLength"))?;
     if data.len() < nx * ny {
         return Err(Error::bad(format!(
             "{p}: image holds {} samples, {nx} × {ny} expected (one band)",
@@ -294,6 +296,7 @@ pub fn read_png(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
             "{p}: {depth:?}-bit PNG; 8 or 16 bits expected"
         )));
     }
+    check_grid_size(nx, ny, &format!("{p}: PNG size"))?;
     let mut hf = Heightfield::from_fn(nx, ny, cell, cell, |_, _| 0.0);
     for r in 0..ny {
         for i in 0..nx {
@@ -346,6 +349,7 @@ pub fn read_npz(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
         dym = dy * 110_574.0;
         origin = DVec2::ZERO;
     }
+    check_grid_size(nx, ny, &format!("{p}: array '{array}'"))?;
     let mut hf = Heightfield::from_fn(nx, ny, dxm, dym, |_, _| 0.0);
     hf.origin = origin;
     for r in 0..ny {

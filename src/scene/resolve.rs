@@ -169,6 +169,15 @@ fn load_terrain(t: &TerrainSpec, base: &Path, ctx: &Ctx) -> Result<Heightfield> 
         ((lx / cell).round() as usize).max(2),
         ((ly / cell).round() as usize).max(2),
     );
+    if super::terrain::check_grid_size(nx, ny, "").is_err() {
+        return Err(ctx.at(
+            "terrain.cell",
+            format!(
+                "size {lx} × {ly} m at cell {cell} m is {nx} × {ny} cells, over the {} a terrain may have",
+                super::terrain::MAX_CELLS
+            ),
+        ));
+    }
     let (dx, dy) = (lx / nx as f64, ly / ny as f64);
     let base_h = t.base;
     let bumps = t.bumps.clone();

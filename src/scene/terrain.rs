@@ -8,6 +8,21 @@
 use crate::error::{Error, Result};
 use glam::DVec2;
 
+/// Most cells a terrain may have: 2²⁷ (an 11 585² grid, about 1.2 GB with its NoData mask).
+/// A header or a scene that asks for more is refused before anything is allocated.
+pub const MAX_CELLS: usize = 1 << 27;
+
+/// Refuses a grid of `nx × ny` cells that overflows or exceeds [`MAX_CELLS`]; `what` names
+/// where the size came from.
+pub fn check_grid_size(nx: usize, ny: usize, what: &str) -> Result<()> {
+    match nx.checked_mul(ny) {
+        Some(n) if n <= MAX_CELLS => Ok(()),
+        _ => Err(Error::bad(format!(
+            "{what}: a grid of {nx} × {ny} cells is larger than the {MAX_CELLS} cells a terrain may have"
+        ))),
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct Heightfield {
     pub nx: usize,
