@@ -386,3 +386,60 @@ fn gpu_backend_runs_or_says_there_is_no_adapter() {
         assert!(err.contains("no GPU adapter"), "{err}");
     }
 }
+
+/// Without a Vulkan driver the only adapter may be OpenGL's, which cannot bind the GPU backend's
+/// storage buffers: `auto` then runs on the CPU and says why, `--backend gpu` is refused (exit 2)
+/// with the limit, the value needed and the adapter. Without any adapter, `auto` runs on the CPU
+/// and `--backend gpu` says there is none.
+#[test]
+fn without_vulkan_auto_falls_back_and_gpu_is_refused_with_the_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let no_vulkan = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_freshet"))
+            .args(args)
+            .current_dir(dir.path())
+            .env("VK_ICD_FILENAMES", "/nonexistent")
+            .env_remove("WGPU_BACKEND")
+            .output()
+            .unwrap()
+    };
+    let listed = String::from_utf8_lossy(&no_vulkan(&["adapters"]).stdout).to_string();
+    let gl = listed.contains("Gl");
+    eprintln!("adapters without Vulkan:\n{listed}");
+    let auto = no_vulkan(&["run", "--headless", "--until", "1", "--out", "o"]);
+    let out = String::from_utf8_lossy(&auto.stdout);
+    assert!(
+        auto.status.success(),
+        "{}",
+        String::from_utf8_lossy(&auto.stderr)
+    );
+    assert!(out.contains("backend cpu"), "auto runs on the CPU: {out}");
+    let gpu = no_vulkan(&[
+        "run",
+        "--headless",
+        "--until",
+        "1",
+        "--backend",
+        "gpu",
+        "--out",
+        "p",
+    ]);
+    let err = String::from_utf8_lossy(&gpu.stderr);
+    assert_eq!(gpu.status.code(), Some(2), "{err}");
+    assert!(
+        !dir.path().join("p").exists()
+            || std::fs::read_dir(dir.path().join("p"))
+                .unwrap()
+                .next()
+                .is_none()
+    );
+    if gl {
+        assert!(out.contains("auto fell back to the CPU"), "{out}");
+        assert!(
+            err.contains("max_storage_buffers_per_shader_stage") && err.contains("Gl"),
+            "{err}"
+        );
+    } else {
+        assert!(err.contains("no GPU adapter"), "{err}");
+    }
+}

@@ -64,9 +64,18 @@ pub struct CpuBackend {
     allow_substep: bool,
     /// Cell size of the current sheet grid (kept so a restored state rebuilds the same grid).
     cell: f64,
+    /// Why this backend was chosen, when `auto` fell back to it (shown with its name).
+    note: Option<String>,
 }
 
 impl CpuBackend {
+    /// The CPU backend, its name carrying `note` (why `auto` chose it).
+    pub fn with_note(scene: &Scene, note: String) -> CpuBackend {
+        let mut b = CpuBackend::new(scene);
+        b.note = Some(note);
+        b
+    }
+
     pub fn new(scene: &Scene) -> CpuBackend {
         let prm = scene.params;
         let terrain = Arc::new(scene.terrain.clone());
@@ -107,6 +116,7 @@ impl CpuBackend {
             fixed_dt: scene.spec.time.dt,
             allow_substep: scene.spec.time.substep,
             cell: prm.h0 as f64,
+            note: None,
         };
         b.place_initial_water(scene);
         b.rebuild_sheet();
@@ -565,7 +575,11 @@ fn empty_sheet(prm: &SimParams) -> Sheet {
 
 impl Backend for CpuBackend {
     fn name(&self) -> String {
-        format!("cpu (rayon, {} threads)", rayon::current_num_threads())
+        let base = format!("cpu (rayon, {} threads)", rayon::current_num_threads());
+        match &self.note {
+            Some(n) => format!("{base}; {n}"),
+            None => base,
+        }
     }
 
     fn time(&self) -> f64 {

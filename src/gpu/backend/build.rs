@@ -275,6 +275,11 @@ impl GpuBackend {
             geo: tables.geo.len() as u32,
             emit_words: plan.layout.words as u32,
         };
+        // The adapter's limits first, so an adapter that cannot run the scene is refused with
+        // the limit and the value needed, before any pipeline is made.
+        sizes
+            .check(&ctx.limits)
+            .map_err(|e| Error::bad(format!("{e} (adapter {})", ctx.describe())))?;
         let layouts = Layouts::new(&ctx)?;
         let res = Resident::new(&ctx, &layouts, sizes, &params, &tables.data(&plan.table))?;
         let c = feature_constants(&features(&prm, &tables, &parts));
