@@ -53,6 +53,10 @@ fn assert_refused(c: &Case) {
         "ncols 3\nnrows 2\nxllcorner 0\nyllcorner 0\ncellsize 1\n1 2 3\n4 x5 6\n",
     );
     write(dir.path(), "hydro.csv", "t,Q\n0,1\n10,2\n5,3\n");
+    write(dir.path(), "words.csv", "t,Q\nzero,one\n");
+    write(dir.path(), "negative.csv", "t,Q\n0,1\n10,-2\n");
+    write(dir.path(), "shape.csv", "x,y\na,b\n");
+    write_fixture_dems(dir.path());
     let mut args = vec!["run", "bad.toml", "--headless", "--out", "out"];
     args.extend(&c.extra);
     let o = freshet(&args, dir.path());
@@ -72,6 +76,56 @@ fn assert_refused(c: &Case) {
         .map(|d| d.flatten().map(|e| e.path()).collect())
         .unwrap_or_default();
     assert!(left.is_empty(), "{}: left {left:?} behind", c.name);
+}
+
+/// Broken DEMs of each format, beside the bad scene.
+fn write_fixture_dems(dir: &Path) {
+    let png = |color: png::ColorType, bytes_per: usize| {
+        let mut out = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut out, 4, 3);
+            enc.set_color(color);
+            enc.set_depth(png::BitDepth::Eight);
+            let mut w = enc.write_header().unwrap();
+            w.write_image_data(&vec![7u8; 4 * 3 * bytes_per]).unwrap();
+        }
+        out
+    };
+    std::fs::write(dir.join("grey.png"), png(png::ColorType::Grayscale, 1)).unwrap();
+    std::fs::write(dir.join("rgb.png"), png(png::ColorType::Rgb, 3)).unwrap();
+    std::fs::write(dir.join("cut.tif"), b"II*\x00\x08\x00\x00\x00\x0b\x00").unwrap();
+    std::fs::write(dir.join("dem.xyz"), "1 2 3\n").unwrap();
+    let npz = |arrays: &[(&str, &str, &[u8])]| {
+        use std::io::Write;
+        let mut out = Vec::new();
+        {
+            let mut zip = zip::ZipWriter::new(std::io::Cursor::new(&mut out));
+            for (name, shape, body) in arrays {
+                let mut h =
+                    format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
+                while (10 + h.len() + 1) % 64 != 0 {
+                    h.push(' ');
+                }
+                h.push('\n');
+                let mut b = b"\x93NUMPY\x01\x00".to_vec();
+                b.extend_from_slice(&(h.len() as u16).to_le_bytes());
+                b.extend_from_slice(h.as_bytes());
+                b.extend_from_slice(body);
+                zip.start_file(
+                    format!("{name}.npy"),
+                    zip::write::SimpleFileOptions::default(),
+                )
+                .unwrap();
+                zip.write_all(&b).unwrap();
+            }
+            zip.finish().unwrap();
+        }
+        out
+    };
+    let one = 1.0f64.to_le_bytes();
+    std::fs::write(dir.join("noelev.npz"), npz(&[("dx", "()", &one)])).unwrap();
+    let row: Vec<u8> = (0..4).flat_map(|v| (v as f64).to_le_bytes()).collect();
+    std::fs::write(dir.join("flat.npz"), npz(&[("elevation", "(4,)", &row)])).unwrap();
 }
 
 fn case(name: &'static str, scene: String, expect: Vec<&'static str>) -> Case {
@@ -441,5 +495,80 @@ fn without_vulkan_auto_falls_back_and_gpu_is_refused_with_the_limit() {
         );
     } else {
         assert!(err.contains("no GPU adapter"), "{err}");
+    }
+}
+
+/// More malformed inputs, one of each kind a user can hand over: scene keys out of range,
+/// missing or contradictory keys, DEMs of all four formats, hydrograph and polygon CSVs, and
+/// `--set`. Each exits 2, names the place, and leaves nothing behind.
+#[test]
+fn malformed_inputs_of_every_kind_are_refused() {
+    let terrain = |t: &str| {
+        GOOD.replace(
+            "kind = \"flat\"\nsize = [2.0, 1.0]\ncell = 0.05",
+            &format!("kind = \"file\"\npath = \"{t}\""),
+        )
+    };
+    let with = |from: &str, to: &str| GOOD.replace(from, to);
+    let add = |extra: &str| format!("{GOOD}{extra}");
+    let cases = vec![
+        case("h_min zero", with("spacing = 0.05", "spacing = 0.05\nh_min = 0.0"), vec!["bad.toml:", "particles.h_min"]),
+        case("h_max too large", with("spacing = 0.05", "spacing = 0.05\nh_max = 20.0"), vec!["bad.toml:", "particles.h_max"]),
+        case("cfl above 1", with("end = 0.5", "end = 0.5\ncfl = 2.0"), vec!["bad.toml:", "time.cfl"]),
+        case("output_every zero", with("output_every = 0.25", "output_every = 0.0"), vec!["bad.toml:", "time.output_every"]),
+        case("end negative", with("end = 0.5", "end = -1.0"), vec!["bad.toml:", "time.end"]),
+        case("gravity zero", add("[model]\ngravity = 0.0\n"), vec!["bad.toml:", "model.gravity"]),
+        case("water density negative", add("[model]\nwater_density = -1.0\n"), vec!["bad.toml:", "model.water_density"]),
+        case("viscosity negative", add("[model]\nalpha = -0.5\n"), vec!["bad.toml:", "model.alpha"]),
+        case("unknown kernel", add("[model]\nkernel = \"gauss\"\n"), vec!["bad.toml:", "kernel"]),
+        case("manning negative", add("[friction]\nmanning = -0.01\n"), vec!["bad.toml:", "friction.manning"]),
+        case("wet depth zero", add("[output]\nwet_depth = 0.0\n"), vec!["bad.toml:", "output.wet_depth"]),
+        case("field cell zero", add("[output]\nfield_cell = 0.0\n"), vec!["bad.toml:", "output.field_cell"]),
+        case("depth and level", with("depth = 0.05", "depth = 0.05\nlevel = 0.1"), vec!["bad.toml:", "water[0]", "exactly one of depth and level"]),
+        case("neither depth nor level", with("depth = 0.05", ""), vec!["bad.toml:", "water[0]", "exactly one of depth and level"]),
+        case("depth negative", with("depth = 0.05", "depth = -0.05"), vec!["bad.toml:", "water[0].depth"]),
+        case("drop height negative", with("depth = 0.05", "depth = 0.05\ndrop_height = -1.0"), vec!["bad.toml:", "water[0].drop_height"]),
+        case("water outside the terrain", with("rect = [0.0, 0.0, 1.0, 1.0]", "rect = [5.0, 5.0, 6.0, 6.0]"), vec!["bad.toml:", "water[0].region", "outside the terrain"]),
+        case("polygon of two vertices", with("rect = [0.0, 0.0, 1.0, 1.0]", "polygon = [[0.0, 0.0], [1.0, 1.0]]"), vec!["bad.toml:", "water[0].region.polygon", "at least 3"]),
+        case("circle radius zero", with("rect = [0.0, 0.0, 1.0, 1.0]", "circle = [0.5, 0.5, 0.0]"), vec!["bad.toml:", "water[0].region.circle"]),
+        case("region with no shape", with("region = { rect = [0.0, 0.0, 1.0, 1.0] }", "region = { }"), vec!["bad.toml:", "exactly one of rect, circle"]),
+        case("no water at all", GOOD.split("[[water]]").next().unwrap().to_string(), vec!["bad.toml:", "no water"]),
+        case("unknown terrain kind", with("kind = \"flat\"", "kind = \"hills\""), vec!["bad.toml:", "kind"]),
+        case("slope without slope", with("kind = \"flat\"", "kind = \"slope\""), vec!["bad.toml:", "terrain.slope"]),
+        case("bowl without depth", with("kind = \"flat\"", "kind = \"bowl\"\nbowl_radius = 1.0"), vec!["bad.toml:", "terrain.bowl_depth"]),
+        case("noise without amplitude", with("kind = \"flat\"", "kind = \"noise\"\nfeature = 1.0"), vec!["bad.toml:", "terrain.amplitude"]),
+        case("terrain size negative", with("size = [2.0, 1.0]", "size = [-2.0, 1.0]"), vec!["bad.toml:", "terrain.size"]),
+        case("bump radius zero", with("cell = 0.05", "cell = 0.05\nbumps = [{ center = [1.0, 0.5], radius = 0.0, height = 0.1 }]"), vec!["bad.toml:", "bumps[0].radius"]),
+        case("file terrain without path", with("kind = \"flat\"\nsize = [2.0, 1.0]\ncell = 0.05", "kind = \"file\""), vec!["bad.toml:", "terrain.path"]),
+        case("inflow without discharge", add("[[inflow]]\nregion = { circle = [1.5, 0.5, 0.2] }\n"), vec!["bad.toml:", "inflow[0]", "exactly one of discharge and hydrograph"]),
+        case("inflow discharge negative", add("[[inflow]]\nregion = { circle = [1.5, 0.5, 0.2] }\ndischarge = -1.0\n"), vec!["bad.toml:", "inflow[0].discharge"]),
+        case("inflow emit depth zero", add("[[inflow]]\nregion = { circle = [1.5, 0.5, 0.2] }\ndischarge = 1.0\nemit_depth = 0.0\n"), vec!["bad.toml:", "inflow[0].emit_depth"]),
+        case("hydrograph file missing", add("[[inflow]]\nregion = { circle = [1.5, 0.5, 0.2] }\nhydrograph = \"nowhere.csv\"\n"), vec!["nowhere.csv"]),
+        case("hydrograph not numbers", add("[[inflow]]\nregion = { circle = [1.5, 0.5, 0.2] }\nhydrograph = \"words.csv\"\n"), vec!["words.csv:2"]),
+        case("hydrograph negative discharge", add("[[inflow]]\nregion = { circle = [1.5, 0.5, 0.2] }\nhydrograph = \"negative.csv\"\n"), vec!["negative.csv:3"]),
+        case("cylinder without radius", add("[[obstacle]]\nkind = \"cylinder\"\ncenter = [1.5, 0.5]\n"), vec!["bad.toml:", "obstacle[0]", "radius"]),
+        case("box without rect", add("[[obstacle]]\nkind = \"box\"\n"), vec!["bad.toml:", "obstacle[0]", "rect"]),
+        case("polygon obstacle without vertices", add("[[obstacle]]\nkind = \"polygon\"\n"), vec!["bad.toml:", "obstacle[0]", "vertices"]),
+        case("polygon files matching nothing", add("[[obstacle]]\nkind = \"polygon\"\nfiles = \"houses/*.csv\"\n"), vec!["bad.toml:", "obstacle[0].files", "no file matches"]),
+        case("polygon CSV not numbers", add("[[obstacle]]\nkind = \"polygon\"\nfiles = \"shape.csv\"\n"), vec!["shape.csv:2"]),
+        case("friction zone negative", add("[friction]\nzone = [{ region = { rect = [0.0, 0.0, 1.0, 1.0] }, manning = -1.0 }]\n"), vec!["bad.toml:", "friction.zone[0].manning"]),
+        case("PNG without height_scale", terrain("grey.png"), vec!["grey.png", "height_scale"]),
+        case("PNG in colour", terrain("rgb.png").replace("path = \"rgb.png\"", "path = \"rgb.png\"\nheight_scale = 0.1\ncell = 1.0"), vec!["rgb.png", "greyscale"]),
+        case("truncated GeoTIFF", terrain("cut.tif"), vec!["cut.tif"]),
+        case("npz without elevation", terrain("noelev.npz"), vec!["noelev.npz", "elevation"]),
+        case("npz elevation not 2-D", terrain("flat.npz"), vec!["flat.npz", "2-D"]),
+        case("DEM of unknown format", terrain("dem.xyz"), vec!["dem.xyz"]),
+        Case { name: "--set unknown key", scene: GOOD.into(), extra: vec!["--set", "particles.spacingg=0.1"], expect: vec!["spacingg"] },
+        Case { name: "--set without =", scene: GOOD.into(), extra: vec!["--set", "particles.spacing"], expect: vec!["--set 'particles.spacing'", "key.path=value"] },
+        Case { name: "--set index out of range", scene: GOOD.into(), extra: vec!["--set", "water.7.depth=0.1"], expect: vec!["--set water.7.depth=0.1"] },
+        Case { name: "--checkpoint-minutes negative", scene: GOOD.into(), extra: vec!["--checkpoint-minutes=-1"], expect: vec!["--checkpoint-minutes"] },
+    ];
+    eprintln!(
+        "{} malformed inputs here, {} in bad_inputs_are_refused_with_located_messages",
+        cases.len(),
+        21
+    );
+    for c in &cases {
+        assert_refused(c);
     }
 }
