@@ -95,34 +95,14 @@ fn write_fixture_dems(dir: &Path) {
     std::fs::write(dir.join("rgb.png"), png(png::ColorType::Rgb, 3)).unwrap();
     std::fs::write(dir.join("cut.tif"), b"II*\x00\x08\x00\x00\x00\x0b\x00").unwrap();
     std::fs::write(dir.join("dem.xyz"), "1 2 3\n").unwrap();
-    let npz = |arrays: &[(&str, &str, &[u8])]| {
-        use std::io::Write;
-        let mut out = Vec::new();
-        {
-            let mut zip = zip::ZipWriter::new(std::io::Cursor::new(&mut out));
-            for (name, shape, body) in arrays {
-                let mut h =
-                    format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
-                while (10 + h.len() + 1) % 64 != 0 {
-                    h.push(' ');
-                }
-                h.push('\n');
-                let mut b = b"\x93NUMPY\x01\x00".to_vec();
-                b.extend_from_slice(&(h.len() as u16).to_le_bytes());
-                b.extend_from_slice(h.as_bytes());
-                b.extend_from_slice(body);
-                zip.start_file(
-                    format!("{name}.npy"),
-                    zip::write::SimpleFileOptions::default(),
-                )
-                .unwrap();
-                zip.write_all(&b).unwrap();
-            }
-            zip.finish().unwrap();
-        }
-        out
-    };
     let one = 1.0f64.to_le_bytes();
+    let npz = |arrays: &[(&str, &str, &[u8])]| {
+        let files: Vec<(&str, Vec<u8>)> = arrays
+            .iter()
+            .map(|(name, shape, body)| (*name, common::npy("<f8", shape, body)))
+            .collect();
+        common::npz(&files)
+    };
     std::fs::write(dir.join("noelev.npz"), npz(&[("dx", "()", &one)])).unwrap();
     let row: Vec<u8> = (0..4).flat_map(|v| (v as f64).to_le_bytes()).collect();
     std::fs::write(dir.join("flat.npz"), npz(&[("elevation", "(4,)", &row)])).unwrap();

@@ -464,25 +464,11 @@ fn validate_refuses_dam_breaks_of_another_shape() {
 /// and the array (the reader sliced `descr[1..]` and panicked).
 #[test]
 fn npz_with_a_bad_dtype_is_bad_input() {
-    use std::io::Write;
     for descr in ["", "ü", "<U4"] {
         let dir = tempfile::tempdir().unwrap();
-        let npz = dir.path().join("dem.npz");
-        let mut zip = zip::ZipWriter::new(std::fs::File::create(&npz).unwrap());
-        let header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': (2, 2), }}");
-        let mut npy = b"\x93NUMPY\x01\x00".to_vec();
-        let mut h = header.into_bytes();
-        while (10 + h.len() + 1) % 64 != 0 {
-            h.push(b' ');
-        }
-        h.push(b'\n');
-        npy.extend_from_slice(&(h.len() as u16).to_le_bytes());
-        npy.extend_from_slice(&h);
-        npy.extend_from_slice(&[0u8; 64]);
-        zip.start_file("elevation.npy", zip::write::SimpleFileOptions::default())
-            .unwrap();
-        zip.write_all(&npy).unwrap();
-        zip.finish().unwrap();
+        let body = [0u8; 64];
+        let archive = common::npz(&[("elevation", common::npy(descr, "(2, 2)", &body))]);
+        std::fs::write(dir.path().join("dem.npz"), archive).unwrap();
         std::fs::write(
             dir.path().join("s.toml"),
             "[terrain]\nkind = \"file\"\npath = \"dem.npz\"\n[particles]\nspacing = 1.0\n",

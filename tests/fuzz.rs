@@ -7,7 +7,6 @@ use freshet::scene::dem::{read_dem, DemOptions};
 use freshet::scene::Scene;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRng, TestRunner};
-use std::io::Write;
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -242,42 +241,12 @@ fn mutated_pngs_never_panic() {
     fuzz_dem("png", &seed, 400);
 }
 
-fn npy(descr: &str, shape: &str, body: &[u8]) -> Vec<u8> {
-    let mut h = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
-    while (10 + h.len() + 1) % 64 != 0 {
-        h.push(' ');
-    }
-    h.push('\n');
-    let mut b = b"\x93NUMPY\x01\x00".to_vec();
-    b.extend_from_slice(&(h.len() as u16).to_le_bytes());
-    b.extend_from_slice(h.as_bytes());
-    b.extend_from_slice(body);
-    b
-}
-
-fn npz(arrays: &[(&str, Vec<u8>)]) -> Vec<u8> {
-    let mut out = Vec::new();
-    {
-        let mut zip = zip::ZipWriter::new(std::io::Cursor::new(&mut out));
-        for (name, bytes) in arrays {
-            zip.start_file(
-                format!("{name}.npy"),
-                zip::write::SimpleFileOptions::default()
-                    .compression_method(zip::CompressionMethod::Stored),
-            )
-            .unwrap();
-            zip.write_all(bytes).unwrap();
-        }
-        zip.finish().unwrap();
-    }
-    out
-}
-
 #[test]
 fn mutated_npz_dems_never_panic() {
     let elev: Vec<u8> = (0..12)
         .flat_map(|v| (v as f64 * 3.0).to_le_bytes())
         .collect();
+    use common::{npy, npz};
     let scalar = |v: f64| npy("<f8", "()", &v.to_le_bytes());
     let seed = npz(&[
         ("elevation", npy("<f8", "(3, 4)", &elev)),
