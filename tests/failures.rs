@@ -269,6 +269,25 @@ fn frames(run: &Path) -> usize {
         .unwrap_or(0)
 }
 
+/// The run directory under `out`, once its run has written `n` frames.
+fn run_after_frames(out: &Path, n: usize) -> PathBuf {
+    let mut run = None;
+    wait_for(&format!("{n} frames"), Duration::from_secs(60), || {
+        run = first_run_dir(out);
+        run.as_ref().is_some_and(|r| frames(r) >= n)
+    });
+    run.unwrap()
+}
+
+/// What `freshet watch` prints for `run`.
+fn watch_output(run: &Path) -> String {
+    let w = Command::new(bin())
+        .args(["watch", run.to_str().unwrap()])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&w.stdout).into_owned()
+}
+
 fn first_run_dir(out: &Path) -> Option<PathBuf> {
     std::fs::read_dir(out)
         .ok()?
@@ -290,21 +309,12 @@ fn a_run_directory_made_read_only_mid_run_fails_the_run_and_says_so() {
     std::fs::create_dir(&out).unwrap();
     std::fs::set_permissions(&out, std::fs::Permissions::from_mode(0o777)).unwrap();
     let child = headless(&out, root);
-    let mut run = None;
-    wait_for("three frames", Duration::from_secs(60), || {
-        run = first_run_dir(&out);
-        run.as_ref().is_some_and(|r| frames(r) >= 3)
-    });
-    let run = run.unwrap();
+    let run = run_after_frames(&out, 3);
     std::fs::set_permissions(&run, std::fs::Permissions::from_mode(0o555)).unwrap();
     let o = child.wait_with_output().unwrap();
     std::fs::set_permissions(&run, std::fs::Permissions::from_mode(0o755)).unwrap();
     assert_failed(&o, &run, "cannot write", "Permission denied");
-    let w = Command::new(bin())
-        .args(["watch", run.to_str().unwrap()])
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&w.stdout);
+    let text = watch_output(&run);
     assert!(
         text.contains("failed"),
         "watch says how the run ended: {text}"
@@ -347,12 +357,7 @@ fn a_full_disk_mid_run_fails_the_run_and_says_so() {
     }
     let _guard = Unmount(mnt.clone());
     let child = headless(&mnt, false);
-    let mut run = None;
-    wait_for("three frames", Duration::from_secs(60), || {
-        run = first_run_dir(&mnt);
-        run.as_ref().is_some_and(|r| frames(r) >= 3)
-    });
-    let run = run.unwrap();
+    let run = run_after_frames(&mnt, 3);
     // Fill what is left.
     let _ = Command::new("dd")
         .args([
@@ -378,20 +383,11 @@ fn watch_reports_a_run_whose_process_died() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let mut child = headless(&out, false);
-    let mut run = None;
-    wait_for("two frames", Duration::from_secs(60), || {
-        run = first_run_dir(&out);
-        run.as_ref().is_some_and(|r| frames(r) >= 2)
-    });
+    let run = run_after_frames(&out, 2);
     child.kill().unwrap();
     child.wait().unwrap();
-    let run = run.unwrap();
     assert_eq!(run_json(&run)["status"], "running");
-    let w = Command::new(bin())
-        .args(["watch", run.to_str().unwrap()])
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&w.stdout);
+    let text = watch_output(&run);
     assert!(
         text.contains("ended without recording a final status"),
         "{text}"

@@ -87,23 +87,40 @@ fn mutated_scenes_never_panic() {
             (f, t)
         })
         .collect();
-    let ran = AtomicUsize::new(0);
-    let refused = AtomicUsize::new(0);
-    runner(1500)
-        .run(&(0..texts.len(), edits()), |(k, e)| {
+    count_refusals(
+        "mutated scenes",
+        1500,
+        &(0..texts.len(), edits()),
+        |(k, e)| {
             let (name, text) = &texts[k];
-            let mutated = apply(text, &e);
+            Scene::from_text(&apply(text, &e), name, "fuzz", &dir, &[]).is_err()
+        },
+    );
+}
+
+/// Runs `cases` inputs from `strategy` through `refused` (true: a clear error), failing on a
+/// panic, and prints how many ran and how many were refused.
+fn count_refusals<S: Strategy>(
+    what: &str,
+    cases: u32,
+    strategy: &S,
+    refused: impl Fn(S::Value) -> bool,
+) {
+    let ran = AtomicUsize::new(0);
+    let errors = AtomicUsize::new(0);
+    runner(cases)
+        .run(strategy, |v| {
             ran.fetch_add(1, Ordering::Relaxed);
-            if Scene::from_text(&mutated, name, "fuzz", &dir, &[]).is_err() {
-                refused.fetch_add(1, Ordering::Relaxed);
+            if refused(v) {
+                errors.fetch_add(1, Ordering::Relaxed);
             }
             Ok(())
         })
         .unwrap();
     eprintln!(
-        "mutated scenes: {} cases, {} refused with an error, 0 panics",
+        "{what}: {} cases, {} refused with an error, 0 panics",
         ran.into_inner(),
-        refused.into_inner()
+        errors.into_inner()
     );
 }
 
@@ -161,23 +178,11 @@ fn fuzz_dem(ext: &str, seed: &[u8], cases: u32) {
         seed_read.is_ok(),
         "the {ext} seed itself reads: {seed_read:?}"
     );
-    let ran = AtomicUsize::new(0);
-    let refused = AtomicUsize::new(0);
-    runner(cases)
-        .run(&byte_edits(), |e| {
-            let (_dir, path) = write_temp(ext, &mutate_bytes(seed, &e));
-            ran.fetch_add(1, Ordering::Relaxed);
-            if read_dem(&path, &dem_options()).is_err() {
-                refused.fetch_add(1, Ordering::Relaxed);
-            }
-            Ok(())
-        })
-        .unwrap();
-    eprintln!(
-        "mutated .{ext} DEMs: {} cases, {} refused with an error, 0 panics",
-        ran.into_inner(),
-        refused.into_inner()
-    );
+    let what = format!("mutated .{ext} DEMs");
+    count_refusals(&what, cases, &byte_edits(), |e| {
+        let (_dir, path) = write_temp(ext, &mutate_bytes(seed, &e));
+        read_dem(&path, &dem_options()).is_err()
+    });
 }
 
 fn write_temp(ext: &str, bytes: &[u8]) -> (tempfile::TempDir, std::path::PathBuf) {
@@ -199,23 +204,10 @@ fn mutated_asc_dems_never_panic() {
     }
     fuzz_dem("asc", text.as_bytes(), 300);
     // And edits of the text itself (numbers, tokens, lines), which reach past the first parse.
-    let ran = AtomicUsize::new(0);
-    let refused = AtomicUsize::new(0);
-    runner(600)
-        .run(&edits(), |e| {
-            let (_dir, path) = write_temp("asc", apply(&text, &e).as_bytes());
-            ran.fetch_add(1, Ordering::Relaxed);
-            if read_dem(&path, &dem_options()).is_err() {
-                refused.fetch_add(1, Ordering::Relaxed);
-            }
-            Ok(())
-        })
-        .unwrap();
-    eprintln!(
-        "text-edited .asc DEMs: {} cases, {} refused with an error, 0 panics",
-        ran.into_inner(),
-        refused.into_inner()
-    );
+    count_refusals("text-edited .asc DEMs", 600, &edits(), |e| {
+        let (_dir, path) = write_temp("asc", apply(&text, &e).as_bytes());
+        read_dem(&path, &dem_options()).is_err()
+    });
 }
 
 #[test]
