@@ -65,6 +65,8 @@ fn density(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     }
     let x = pv[i].xy;
     let m = mr[i].x;
+    // h = h0 (ρ0/ρ)^½ with ρ0 = m/A, A the rest area kept in ax.w (Particles::area).
+    let h0_rho0 = prm.h0 * prm.h0 * m / ax[i].w;
     let h_lo = prm.h_min;
     let h_hi = min(prm.h_max, radius());
     var h = min(prm.h0, radius());
@@ -73,14 +75,13 @@ fn density(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     if (SMOOTHING == 0u) {
         rd = rho_of_h(x, h);
     } else if (SMOOTHING == 1u) {
-        h = clamp(prm.kappa * sqrt(m / max(mr[i].y, 1e-12)), h_lo, h_hi);
+        h = clamp(sqrt(h0_rho0 / max(mr[i].y, 1e-12)), h_lo, h_hi);
         rd = rho_of_h(x, h);
     } else {
-        let k2 = prm.kappa * prm.kappa;
         h = clamp(mr[i].z, h_lo, h_hi);
         rd = rho_of_h(x, h);
         for (var it = 0u; it < max(prm.newton_iters, 1u); it++) {
-            let target_rho = m * k2 / (h * h);
+            let target_rho = h0_rho0 / (h * h);
             let f = rd.x - target_rho;
             let df = rd.y + 2.0 * target_rho / h;
             var hn = h;

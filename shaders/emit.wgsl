@@ -83,7 +83,7 @@ fn emit_particles() {
             pv[slot] = vec4<f32>(p, vel);
             mr[slot] = vec4<f32>(prm.water_density * vp, depth * prm.water_density, prm.h0, 1.0);
             pz[slot] = vec4<f32>(p, SHEET, 0.0);
-            ax[slot] = vec4<f32>(0.0);
+            ax[slot] = vec4<f32>(0.0, 0.0, 0.0, prm.spacing2);
             ids[slot] = ctl.next_id;
             ctl.next_id += 1u;
             pending -= vp;

@@ -22,7 +22,7 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
         // Falling water: nothing acts on it but gravity (integrate.wgsl); record the depth of
         // the sheet below it in its density slot (no other thread reads these slots).
         mr[i].y = gather_mass(pv[i].xy).x;
-        ax[i] = vec4<f32>(0.0, 0.0, ax[i].z, 0.0);
+        ax[i] = vec4<f32>(0.0, 0.0, ax[i].zw);
         return;
     }
     let pi = pv[i].xy;
@@ -62,8 +62,8 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
             if (PRESSURE == 1u) {
                 b -= mj * (gas_p(ri) + gas_p(rj)) / (2.0 * rj * ri) * gi;
             } else if (BED == 1u) {
-                // η at the ghost's own position (s pj + t), as the CPU's ghost particle.
-                let eta_j = height_at(row.s * pj + row.t) + rj / rw;
+                // A mirror image carries its source's bed (the CPU's ghost particle).
+                let eta_j = height_at(pj) + rj / rw;
                 b -= g * (mj / rj) * (eta_j - eta_i) * gi;
             } else {
                 b -= g / (2.0 * rw) * mj * (gi / oi + gj / oj);
@@ -103,8 +103,9 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
                 let v = bp.z;
                 if (PRESSURE == 1u) {
                     a -= prm.gas_rho0 * v * gas_p(ri) / (ri * ri) * gi;
-                } else {
-                    // Mirror of particle i itself: mass ρ_i V_k, density ρ_i.
+                } else if (BED == 0u) {
+                    // Mirror of particle i itself: mass ρ_i V_k, density ρ_i. In the
+                    // surface-gradient form the mirror's η is η_i and its term is zero.
                     a -= g / rw * ri * v * gi / oi;
                 }
                 let vx = dot(vi, x);
@@ -119,5 +120,5 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     if (BED == 0u || PRESSURE == 1u) {
         a -= g * bed_i.yz;
     }
-    ax[i] = vec4<f32>(a, ax[i].z, 0.0);
+    ax[i] = vec4<f32>(a, ax[i].zw);
 }

@@ -107,7 +107,7 @@ fn stats_partial(
                 red[t][7] = dr * dr;
                 red[t][8] = ax[i].z;
                 red[t][9] = ax[i].z;
-                let r0 = m.x / prm.spacing2;
+                let r0 = m.x / ax[i].w;
                 red[t][10] = m.y / r0;
                 red[t][11] = m.y / r0;
                 var bin = 0u;

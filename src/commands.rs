@@ -140,6 +140,11 @@ fn cmd_run(a: RunArgs) -> Result<()> {
                 .min(scene.spec.time.end),
             if resume.is_some() { " (resumed)" } else { "" }
         );
+        if resume.is_none() {
+            for note in backend.notes() {
+                println!("  {note}");
+            }
+        }
         run(
             &scene,
             backend.as_mut(),
@@ -234,7 +239,7 @@ fn cmd_watch(dir: &Path) -> Result<()> {
 
 fn cmd_check(path: &Path, args: &SceneArgs) -> Result<()> {
     let scene = load_scene(Some(path), args)?;
-    let backend = CpuBackend::new(&scene);
+    let backend = CpuBackend::new(&scene)?;
     let plan = Plan::for_scene(&scene, backend.boundary_count());
     let st = backend.stats()?;
     let (dt, _) = backend.stable_dt();

@@ -24,7 +24,7 @@ pub struct Outcome {
 
 /// Runs `scene` on the CPU backend to time `t` and samples the depth field there.
 pub fn simulate(scene: &Scene, t: f64) -> Result<Outcome> {
-    simulate_with(Box::new(CpuBackend::new(scene)), scene, t)
+    simulate_with(Box::new(CpuBackend::new(scene)?), scene, t)
 }
 
 /// [`simulate`] on the backend `choice` resolves to.

@@ -159,7 +159,7 @@ fn a_failed_final_download_is_not_a_finished_run() {
         "default.toml",
         &["time.end=1", "time.output_every=0.5", "time.fields=[]"],
     );
-    let mut b = Faulty::failing_save(freshet::cpu::CpuBackend::new(&scene));
+    let mut b = Faulty::failing_save(freshet::cpu::CpuBackend::new(&scene).unwrap());
     let dir = tempfile::tempdir().unwrap();
     let e = run_expecting_failure(&scene, &mut b, dir.path());
     assert_eq!(e.exit_code(), 1);
@@ -180,7 +180,7 @@ fn a_panic_in_the_solver_is_a_failed_run_on_record() {
         "default.toml",
         &["time.end=2", "time.output_every=0.5", "time.fields=[]"],
     );
-    let mut b = Faulty::panicking_after(freshet::cpu::CpuBackend::new(&scene), 0.6);
+    let mut b = Faulty::panicking_after(freshet::cpu::CpuBackend::new(&scene).unwrap(), 0.6);
     let dir = tempfile::tempdir().unwrap();
     let e = run_expecting_failure(&scene, &mut b, dir.path());
     assert_eq!(e.exit_code(), 1);
@@ -422,7 +422,9 @@ fn validate_refuses_dam_breaks_of_another_shape() {
     ] {
         let dir = tempfile::tempdir().unwrap();
         for f in std::fs::read_dir(common::scenes_dir()).unwrap().flatten() {
-            std::fs::copy(f.path(), dir.path().join(f.file_name())).unwrap();
+            if f.path().is_file() {
+                std::fs::copy(f.path(), dir.path().join(f.file_name())).unwrap();
+            }
         }
         let mut text = ritter.replacen(&rect, &replacement, 1);
         if what == "a level" {

@@ -77,7 +77,7 @@ struct Parity {
 fn fixed_step_scene(file: &str) -> Scene {
     // A third of the initial stable step, sub-stepped if the flow speeds up, so that both
     // backends take the same steps.
-    let probe = CpuBackend::new(&common::scene(file, &[]));
+    let probe = CpuBackend::new(&common::scene(file, &[])).unwrap();
     let dt = format!("time.dt={:.6e}", probe.stable_dt().0 / 3.0);
     common::scene(file, &[dt.as_str(), "time.substep=true"])
 }
@@ -85,7 +85,7 @@ fn fixed_step_scene(file: &str) -> Scene {
 /// The CPU backend from the scene's initial state perturbed at f32 resolution (each position,
 /// velocity, density and h moved by up to one f32 rounding step, 2⁻²⁴ relative).
 fn perturbed_at_f32(s: &Scene) -> CpuBackend {
-    let mut c = CpuBackend::new(s);
+    let mut c = CpuBackend::new(s).unwrap();
     let mut p = c.particles().clone();
     let mut seed = 0x9E37_79B9_7F4A_7C15u64;
     let mut jitter = |x: f64| {
@@ -112,7 +112,7 @@ fn perturbed_at_f32(s: &Scene) -> CpuBackend {
 fn parity(file: &str, steps: u64) -> Option<Parity> {
     let s = fixed_step_scene(file);
     let mut g = gpu(&s)?;
-    let mut c = CpuBackend::new(&s);
+    let mut c = CpuBackend::new(&s).unwrap();
     let mut k = perturbed_at_f32(&s);
     c.advance(s.spec.time.end, steps).unwrap();
     g.advance(s.spec.time.end, steps).unwrap();
@@ -167,7 +167,7 @@ fn one_step_from_the_same_state_agrees_on_every_shipped_scene() {
     for file in SHIPPED {
         let s = fixed_step_scene(file);
         let mut g = gpu(&s).unwrap();
-        let mut c = CpuBackend::new(&s);
+        let mut c = CpuBackend::new(&s).unwrap();
         c.advance(s.spec.time.end, 60).unwrap();
         g.load_state(&c.save_state().unwrap()).unwrap();
         c.advance(s.spec.time.end, 1).unwrap();

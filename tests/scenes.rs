@@ -144,7 +144,7 @@ fn restraint_lowers_density_spread_and_p99_speed() {
 fn obstacles_stop_the_flow_from_passing_through() {
     let s = scene("obstacles.toml", &[]);
     assert!(
-        CpuBackend::new(&s).boundary_count() > 100,
+        CpuBackend::new(&s).unwrap().boundary_count() > 100,
         "cylinder and box are sampled by boundary particles"
     );
     let (cyl_x, cyl_y, cyl_r) = (15.0, 6.0, 1.5);
@@ -231,7 +231,7 @@ fn every_shipped_scene_resumes_bit_for_bit() {
 fn the_plan_holds_only_what_a_scene_uses() {
     let plan = |f: &str| {
         let s = scene(f, &[]);
-        let b = CpuBackend::new(&s);
+        let b = CpuBackend::new(&s).unwrap();
         Plan::for_scene(&s, b.boundary_count())
     };
     let ritter = plan("ritter.toml");

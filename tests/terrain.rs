@@ -102,7 +102,7 @@ fn merewether_scene_loads_and_steps() {
     assert_eq!(s.gauges.len(), 5);
     assert_eq!(s.friction_zones.len(), 1);
     use freshet::backend::Backend;
-    let mut b = freshet::cpu::CpuBackend::new(&s);
+    let mut b = freshet::cpu::CpuBackend::new(&s).unwrap();
     b.advance_to(5.0).unwrap();
     let st = b.stats().unwrap();
     assert!(st.active > 0 && st.nan_count == 0 && st.ledger_error <= 1e-6);

@@ -111,6 +111,11 @@ pub struct Snapshot {
 pub trait Backend: Send {
     /// e.g. "cpu (rayon, 2 threads)".
     fn name(&self) -> String;
+    /// What building the initial state did that a user must be told (mass balancing: the
+    /// volume arrived at against the one asked for), one line each.
+    fn notes(&self) -> Vec<String> {
+        Vec::new()
+    }
     fn time(&self) -> f64;
     fn steps(&self) -> u64;
     /// Steps until the simulated time is exactly `t` (the last step is shortened to land on it),

@@ -20,7 +20,7 @@ pub enum BackendChoice {
 /// The backend `choice` resolves to, built for `scene`.
 pub fn make_backend(scene: &Scene, choice: BackendChoice) -> Result<Box<dyn Backend>> {
     match choice {
-        BackendChoice::Cpu => Ok(Box::new(CpuBackend::new(scene))),
+        BackendChoice::Cpu => Ok(Box::new(CpuBackend::new(scene)?)),
         BackendChoice::Gpu => Ok(Box::new(GpuBackend::new(scene)?)),
         BackendChoice::Auto => match GpuContext::new()? {
             Some(ctx) => {
@@ -30,11 +30,11 @@ pub fn make_backend(scene: &Scene, choice: BackendChoice) -> Result<Box<dyn Back
                     Err(Error::BadInput(why)) => Ok(Box::new(CpuBackend::with_note(
                         scene,
                         format!("auto fell back to the CPU: {why}"),
-                    ))),
+                    )?)),
                     Err(e) => Err(e),
                 }
             }
-            None => Ok(Box::new(CpuBackend::new(scene))),
+            None => Ok(Box::new(CpuBackend::new(scene)?)),
         },
     }
 }

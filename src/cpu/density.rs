@@ -69,6 +69,8 @@ pub struct Query {
     /// Last step's smoothing length and density (the Newton start and eq 10's ρ).
     pub h_prev: f64,
     pub rho_prev: f64,
+    /// Rest area A_i (`Particles::area`): eq 10's ρ0 = m/A.
+    pub area: f64,
     /// Largest h the neighbour grid supports this step.
     pub h_cap: f64,
 }
@@ -79,9 +81,12 @@ pub fn density(q: &Query, prm: &SimParams, sheet: &Sheet, bnd: &Boundary) -> Den
         mass,
         h_prev,
         rho_prev,
+        area,
         h_cap,
     } = *q;
-    let kappa = prm.kappa as f64;
+    let h0 = prm.h0 as f64;
+    // h = h0 (ρ0/ρ)^½ with ρ0 = m/A: for A = Δx² this is κ (m/ρ)^½ (κ = h0/Δx).
+    let h0_rho0 = h0 * h0 * mass / area;
     let (h_min, h_max) = (prm.h_min as f64, (prm.h_max as f64).min(h_cap));
     match prm.smoothing() {
         Smoothing::Fixed => {
@@ -93,7 +98,7 @@ pub fn density(q: &Query, prm: &SimParams, sheet: &Sheet, bnd: &Boundary) -> Den
             }
         }
         Smoothing::Paper => {
-            let h = (kappa * (mass / rho_prev.max(1e-12)).sqrt()).clamp(h_min, h_max);
+            let h = (h0_rho0 / rho_prev.max(1e-12)).sqrt().clamp(h_min, h_max);
             DensityOut {
                 rho: rho_of_h(p, h, prm, sheet, bnd).0,
                 h,
@@ -101,8 +106,8 @@ pub fn density(q: &Query, prm: &SimParams, sheet: &Sheet, bnd: &Boundary) -> Den
             }
         }
         Smoothing::Newton => {
-            // Solve f(h) = ρ(h) − m κ²/h² = 0.
-            let target = |h: f64| mass * kappa * kappa / (h * h);
+            // Solve f(h) = ρ(h) − ρ0 h0²/h² = 0.
+            let target = |h: f64| h0_rho0 / (h * h);
             let mut h = h_prev.clamp(h_min, h_max);
             let tol = prm.newton_tol as f64;
             let (mut rho, mut drho) = rho_of_h(p, h, prm, sheet, bnd);

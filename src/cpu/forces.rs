@@ -66,7 +66,8 @@ pub fn acceleration(
                 a -= g / (2.0 * rw) * mj * (gi / oi + gj / oj);
             }
             (Pressure::Swe, Bed::Balanced) => {
-                let eta_j = terrain.height_at(pj) + rj / rw;
+                // A mirror ghost carries its source's bed: the image of the whole state.
+                let eta_j = sheet.bed[kk] + rj / rw;
                 a -= g * (mj / rj) * (eta_j - eta_i) * gi;
             }
             (Pressure::Gas, _) => {
@@ -104,11 +105,14 @@ pub fn acceleration(
             }
             let gi = grad(r, hi) * x;
             let v = bnd.volume[b];
-            match pressure {
-                // Mirror of particle i itself: mass ρ_i V_k, density ρ_i (see density.rs).
-                Pressure::Swe => a -= g / rw * ri * v * gi / oi,
+            match (pressure, bed) {
+                // Mirror of particle i itself: mass ρ_i V_k, density ρ_i (see density.rs). In
+                // the surface-gradient form the mirror's η is η_i: its term is zero, and the wall
+                // acts through the density it adds.
+                (Pressure::Swe, Bed::Balanced) => {}
+                (Pressure::Swe, Bed::Analytic) => a -= g / rw * ri * v * gi / oi,
                 // Paper eq 17 with Ψ_k = ρ0 V_k.
-                Pressure::Gas => a -= prm.gas_rho0 as f64 * v * gas_p(ri) / (ri * ri) * gi,
+                (Pressure::Gas, _) => a -= prm.gas_rho0 as f64 * v * gas_p(ri) / (ri * ri) * gi,
             }
             // Monaghan viscosity against the resting wall.
             let vx = me.vel.dot(x);

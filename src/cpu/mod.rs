@@ -5,6 +5,7 @@
 //! Particles are kept in a stable order (emission appends, removal compacts in order), so a run
 //! is bit-identical from the same state whatever the thread count.
 
+pub mod balance;
 pub mod density;
 pub mod forces;
 pub mod grid;
@@ -33,6 +34,8 @@ pub struct Sheet {
     pub rho: Vec<f64>,
     pub h: Vec<f64>,
     pub omega: Vec<f64>,
+    /// Bed height under the real particle each entry copies (a ghost's is its source's).
+    pub bed: Vec<f64>,
     /// Index of the real particle each entry copies; `flip` mirrors its velocity.
     pub src: Vec<u32>,
     pub flip: Vec<DVec2>,
@@ -66,17 +69,20 @@ pub struct CpuBackend {
     cell: f64,
     /// Why this backend was chosen, when `auto` fell back to it (shown with its name).
     note: Option<String>,
+    /// What mass balancing did to the initial water, when a block asked for it.
+    balance: Option<balance::BalanceReport>,
 }
 
 impl CpuBackend {
     /// The CPU backend, its name carrying `note` (why `auto` chose it).
-    pub fn with_note(scene: &Scene, note: String) -> CpuBackend {
-        let mut b = CpuBackend::new(scene);
+    pub fn with_note(scene: &Scene, note: String) -> crate::error::Result<CpuBackend> {
+        let mut b = CpuBackend::new(scene)?;
         b.note = Some(note);
-        b
+        Ok(b)
     }
 
-    pub fn new(scene: &Scene) -> CpuBackend {
+    /// Places the scene's water and balances its lakes; refused when a lake cannot be balanced.
+    pub fn new(scene: &Scene) -> crate::error::Result<CpuBackend> {
         let prm = scene.params;
         let terrain = Arc::new(scene.terrain.clone());
         let bp = boundary_particles(
@@ -117,17 +123,24 @@ impl CpuBackend {
             allow_substep: scene.spec.time.substep,
             cell: prm.h0 as f64,
             note: None,
+            balance: None,
         };
         b.place_initial_water(scene);
         b.rebuild_sheet();
         b.density_pass();
-        b.balance_masses(scene);
+        b.balance = b.balance_masses(scene)?;
         b.clock.vol_initial = b.volume();
         b.forces_pass();
-        b
+        Ok(b)
     }
 
-    fn push_particle(&mut self, p: DVec2, v: DVec2, mass: f64, depth: f64, z: f64) {
+    /// What mass balancing did to the initial water (None when no block asked for it).
+    pub fn balance_report(&self) -> Option<&balance::BalanceReport> {
+        self.balance.as_ref()
+    }
+
+    /// Appends a particle of mass `mass` and rest area `area` at depth `depth`.
+    fn push_particle(&mut self, p: DVec2, v: DVec2, mass: f64, area: f64, depth: f64, z: f64) {
         self.parts.id.push(self.clock.next_id);
         self.clock.next_id += 1;
         self.parts.pos.push(p);
@@ -141,21 +154,29 @@ impl CpuBackend {
         self.parts.z.push(z);
         self.parts.vz.push(0.0);
         self.parts.restraint.push(0.0);
+        self.parts.area.push(area);
     }
 
+    /// Places the water blocks on a lattice of cell centres that spans the domain with a whole
+    /// number of cells on each axis (spacing within ½ cell of Δx): every closed edge then lies
+    /// half a spacing from the nearest particles, so an edge's mirror images continue the
+    /// lattice without a gap (a gap is a hole in the water that a lake at rest would fill).
     fn place_initial_water(&mut self, scene: &Scene) {
-        let dx = self.spacing;
-        let rw = self.prm.water_density as f64;
+        let extent = DVec2::new(self.prm.width as f64, self.prm.height as f64);
+        let cells = (extent / self.spacing).round().max(DVec2::ONE);
+        let cell = extent / cells;
+        let area = cell.x * cell.y;
         for wb in &scene.water {
             let (lo, hi) = wb.region.bbox();
-            // Lattice aligned to the global grid of spacing dx, at cell centres.
-            let i0 = (lo.x / dx).floor() as i64;
-            let j0 = (lo.y / dx).floor() as i64;
-            let i1 = (hi.x / dx).ceil() as i64;
-            let j1 = (hi.y / dx).ceil() as i64;
+            // Only the part of the region on the terrain holds water.
+            let (lo, hi) = (lo.max(DVec2::ZERO), hi.min(extent));
+            let i0 = (lo.x / cell.x).floor() as i64;
+            let j0 = (lo.y / cell.y).floor() as i64;
+            let i1 = (hi.x / cell.x).ceil() as i64;
+            let j1 = (hi.y / cell.y).ceil() as i64;
             for j in j0..j1 {
                 for i in i0..i1 {
-                    let p = DVec2::new((i as f64 + 0.5) * dx, (j as f64 + 0.5) * dx);
+                    let p = DVec2::new((i as f64 + 0.5) * cell.x, (j as f64 + 0.5) * cell.y);
                     if !wb.region.contains(p) || self.emitter.blocked(p) {
                         continue;
                     }
@@ -169,44 +190,9 @@ impl CpuBackend {
                     } else {
                         f64::NAN
                     };
-                    self.push_particle(p, wb.velocity, rw * d * dx * dx, d, z);
+                    let mass = self.prm.water_density as f64 * d * area;
+                    self.push_particle(p, wb.velocity, mass, area, d, z);
                 }
-            }
-        }
-    }
-
-    /// For `balance = true` blocks: scale the masses until the SPH depth equals the stated
-    /// depth at each particle (a lake at rest starts at rest).
-    fn balance_masses(&mut self, scene: &Scene) {
-        let rw = self.prm.water_density as f64;
-        let targets: Vec<Option<f64>> = self
-            .parts
-            .pos
-            .iter()
-            .map(|&p| {
-                scene
-                    .water
-                    .iter()
-                    .find(|w| w.balance && w.region.contains(p))
-                    .map(|w| w.depth.at(p, self.terrain.height_at(p)) * rw)
-            })
-            .collect();
-        if targets.iter().all(Option::is_none) {
-            return;
-        }
-        for _ in 0..200 {
-            let mut worst: f64 = 0.0;
-            for (i, t) in targets.iter().enumerate() {
-                if let Some(t) = t {
-                    let r = t / self.parts.rho[i];
-                    worst = worst.max((r - 1.0).abs());
-                    self.parts.mass[i] *= r;
-                }
-            }
-            self.rebuild_sheet();
-            self.density_pass();
-            if worst < 1e-13 {
-                break;
             }
         }
     }
@@ -273,6 +259,13 @@ impl CpuBackend {
             }
         }
         s.mass = s.src.iter().map(|&j| self.parts.mass[j as usize]).collect();
+        let beds: Vec<f64> = self
+            .parts
+            .pos
+            .iter()
+            .map(|&p| self.terrain.height_at(p))
+            .collect();
+        s.bed = s.src.iter().map(|&j| beds[j as usize]).collect();
         let (lo, hi) = bounds(prm, cell);
         s.grid = NeighbourGrid::build(&s.pos, cell, lo, hi);
         self.sheet = s;
@@ -298,8 +291,15 @@ impl CpuBackend {
     }
 
     fn density_pass(&mut self) {
+        self.density_pass_pinning(&[]);
+    }
+
+    /// The density pass, with h = h0 for the particles `pinned` marks (mass balancing).
+    fn density_pass_pinning(&mut self, pinned: &[bool]) {
         let cap = self.sheet.grid.cell_size();
         let (sheet, bnd, prm) = (&self.sheet, &self.bnd, &self.prm);
+        let mut fixed = *prm;
+        fixed.smoothing = crate::model::params::Smoothing::Fixed.code();
         let out: Vec<density::DensityOut> = (0..sheet.n_real)
             .into_par_iter()
             .map(|k| {
@@ -310,9 +310,11 @@ impl CpuBackend {
                         mass: sheet.mass[k],
                         h_prev: self.parts.h[i],
                         rho_prev: self.parts.rho[i],
+                        area: self.parts.area[i],
                         h_cap: cap,
                     };
-                    density::density(&q, prm, sheet, bnd)
+                    let pin = pinned.get(i).copied().unwrap_or(false);
+                    density::density(&q, if pin { &fixed } else { prm }, sheet, bnd)
                 }
             })
             .collect();
@@ -443,7 +445,8 @@ impl CpuBackend {
                 self.emitter.pending[f] -= vp;
                 self.clock.vol_in += vp;
                 self.clock.emitted += 1;
-                self.push_particle(p, vel, rw * vp, depth, f64::NAN);
+                let area = self.spacing * self.spacing;
+                self.push_particle(p, vel, rw * vp, area, depth, f64::NAN);
             }
         }
     }
@@ -566,6 +569,7 @@ fn empty_sheet(prm: &SimParams) -> Sheet {
         rho: vec![],
         h: vec![],
         omega: vec![],
+        bed: vec![],
         src: vec![],
         flip: vec![],
         n_real: 0,
@@ -580,6 +584,10 @@ impl Backend for CpuBackend {
             Some(n) => format!("{base}; {n}"),
             None => base,
         }
+    }
+
+    fn notes(&self) -> Vec<String> {
+        self.balance.as_ref().map(|b| b.lines()).unwrap_or_default()
     }
 
     fn time(&self) -> f64 {

@@ -11,7 +11,6 @@ impl CpuBackend {
     pub(super) fn frame_stats(&self) -> FrameStats {
         let rw = self.prm.water_density as f64;
         let g = self.prm.gravity as f64;
-        let a = self.spacing * self.spacing;
         let wet = self.prm.wet_depth as f64 * rw;
         let mut st = FrameStats {
             t: self.clock.t,
@@ -55,7 +54,7 @@ impl CpuBackend {
                 speeds.push(v2.sqrt());
                 st.restraint_mean += self.parts.restraint[i];
                 st.restraint_max = st.restraint_max.max(self.parts.restraint[i]);
-                let r0 = self.parts.mass[i] / a;
+                let r0 = self.parts.mass[i] / self.parts.area[i];
                 st.rho_ratio_min = st.rho_ratio_min.min(self.parts.rho[i] / r0);
                 st.rho_ratio_max = st.rho_ratio_max.max(self.parts.rho[i] / r0);
             }

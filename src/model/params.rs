@@ -36,11 +36,11 @@ pub enum Pressure {
 #[serde(rename_all = "snake_case")]
 pub enum Bed {
     /// −g ∇H(x_i) from the bilinear heightfield (the paper). Not well balanced.
-    #[default]
     Analytic,
     /// Pressure and bed together as the surface gradient −g Σ_j V_j (η_j − η_i) ∇W_ij: exactly
     /// zero for a flat surface whatever the bed and the particle arrangement (well balanced), at
-    /// the price of exact momentum conservation.
+    /// the price of exact momentum conservation. The default: lakes stay at rest on any bed.
+    #[default]
     Balanced,
 }
 

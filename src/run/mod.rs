@@ -248,7 +248,7 @@ pub fn run(
 ) -> Result<RunSummary> {
     let end = opts.end_of(scene);
     let (dir, checkpoint) = dir::open(scene, backend, opts, resume)?;
-    let record = RunRecord::new(&dir, scene, &backend.name(), opts, end);
+    let record = RunRecord::new(&dir, scene, backend, opts, end);
     let mut progress = Progress::after(checkpoint.as_ref());
     let events = RefCell::new(events);
     let mut outputs = match outputs::standard(scene, &dir, opts, &events) {

@@ -2,7 +2,7 @@
 //! every way out ("finished", "stopped" or "failed" with the reason), so `freshet watch` and a
 //! person reading the directory always learn the truth.
 
-use crate::backend::{FrameStats, Readbacks};
+use crate::backend::{Backend, FrameStats, Readbacks};
 use crate::error::{Error, Result};
 use crate::report::write_atomic;
 use crate::run::RunOptions;
@@ -51,13 +51,21 @@ impl<'a> Outcome<'a> {
 }
 
 impl RunRecord {
-    pub fn new(dir: &Path, scene: &Scene, backend: &str, opts: &RunOptions, end: f64) -> RunRecord {
+    pub fn new(
+        dir: &Path,
+        scene: &Scene,
+        backend: &dyn Backend,
+        opts: &RunOptions,
+        end: f64,
+    ) -> RunRecord {
+        let (backend, notes) = (backend.name(), backend.notes());
         let head = json!({
             "freshet": env!("CARGO_PKG_VERSION"),
             "scene": scene.name,
             "scene_dir": opts.scene_dir,
             "command": opts.command,
             "backend": backend,
+            "notes": notes,
             // Who writes this run: `freshet watch` on the same host tells a run whose process
             // died without a final status from one still going.
             "pid": std::process::id(),

@@ -350,7 +350,18 @@ impl Scene {
     /// Rough particle count: initial water plus all emitted over the run.
     pub fn estimated_particles(&self) -> u64 {
         let a = self.spacing * self.spacing;
-        let water: f64 = self.water.iter().map(|w| w.region.area() / a).sum();
+        // A region that reaches beyond the terrain only places particles on it.
+        let (w, h) = (self.terrain.width(), self.terrain.height());
+        let water: f64 = self
+            .water
+            .iter()
+            .map(|b| {
+                let (lo, hi) = b.region.bbox();
+                let clipped =
+                    (hi.x.min(w) - lo.x.max(0.0)).max(0.0) * (hi.y.min(h) - lo.y.max(0.0)).max(0.0);
+                b.region.area().min(clipped) / a
+            })
+            .sum();
         (water + self.inflow_particles()).ceil() as u64
     }
 

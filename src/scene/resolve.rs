@@ -7,7 +7,7 @@ use super::spec::*;
 use super::terrain::{self, Heightfield};
 use super::{Ctx, Depth, GridSpec, Inflow, Region, Scene, WaterBlock};
 use crate::error::{Error, Result};
-use crate::model::params::{SimParams, EAST, NORTH, SOUTH, WEST};
+use crate::model::params::{Bed, SimParams, EAST, NORTH, SOUTH, WEST};
 use glam::DVec2;
 use std::path::{Path, PathBuf};
 
@@ -245,7 +245,7 @@ fn load_terrain(t: &TerrainSpec, base: &Path, ctx: &Ctx) -> Result<Heightfield> 
 /// every region in local coordinates (from the terrain's corner), and the budget checked.
 pub(super) fn resolve(spec: SceneSpec, name: String, base: &Path, ctx: &Ctx) -> Result<Scene> {
     check_numbers(&spec, ctx)?;
-    let terrain = load_terrain(&spec.terrain, base, ctx)?;
+    let terrain = seen_bed(load_terrain(&spec.terrain, base, ctx)?, &spec);
     let place = Placement::on(&terrain, base, ctx);
     let water = water_blocks(&spec, &place)?;
     let inflows = inflows(&spec, &place)?;
@@ -289,6 +289,21 @@ pub(super) fn resolve(spec: SceneSpec, name: String, base: &Path, ctx: &Ctx) -> 
     };
     check_budget(&scene, ctx)?;
     Ok(scene)
+}
+
+/// The terrain as the particles see it: smoothed over `model.bed_smoothing` × h0.
+fn seen_bed(terrain: Heightfield, spec: &SceneSpec) -> Heightfield {
+    let m = &spec.model;
+    let factor = m.bed_smoothing.unwrap_or(match m.bed {
+        Bed::Balanced => 1.0,
+        Bed::Analytic => 0.0,
+    });
+    let radius = factor * spec.particles.h_factor * spec.particles.spacing;
+    if radius > terrain.dx.min(terrain.dy) {
+        terrain.smoothed(radius)
+    } else {
+        terrain
+    }
 }
 
 fn positive(ctx: &Ctx, v: f64, k: &str) -> Result<()> {
@@ -354,6 +369,15 @@ fn check_numbers(spec: &SceneSpec, ctx: &Ctx) -> Result<()> {
     positive(ctx, m.water_density, "model.water_density")?;
     positive(ctx, m.gas_rho0, "model.gas_rho0")?;
     positive(ctx, m.newton_tol, "model.newton_tol")?;
+    if let Some(f) = m.bed_smoothing {
+        nonneg(ctx, f, "model.bed_smoothing")?;
+        if f > 10.0 {
+            return Err(ctx.at(
+                "model.bed_smoothing",
+                format!("{f} must be at most 10 (× h0)"),
+            ));
+        }
+    }
     nonneg(ctx, m.restraint.strength, "model.restraint.strength")?;
     positive(ctx, m.restraint.alpha, "model.restraint.alpha")?;
     nonneg(ctx, spec.friction.manning, "friction.manning")?;
@@ -431,7 +455,13 @@ fn water_blocks(spec: &SceneSpec, place: &Placement) -> Result<Vec<WaterBlock>> 
             depth,
             velocity: DVec2::from(ws.velocity),
             drop_height: ws.drop_height,
-            balance: ws.balance,
+            balance: ws.balance.unwrap_or(
+                ws.level.is_some()
+                    && ws.level_slope == [0.0, 0.0]
+                    && ws.level_curvature == 0.0
+                    && ws.velocity == [0.0, 0.0]
+                    && ws.drop_height == 0.0,
+            ),
         });
     }
     Ok(water)

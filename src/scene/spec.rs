@@ -192,6 +192,11 @@ pub struct ModelSpec {
     pub pressure: Pressure,
     #[serde(default)]
     pub bed: Bed,
+    /// Support of the kernel through which the particles see the bed, in multiples of h0
+    /// (`Heightfield::smoothed`); 0 samples the DEM as it is. Default: 1 with the balanced bed,
+    /// 0 with the analytic one.
+    #[serde(default)]
+    pub bed_smoothing: Option<f64>,
     #[serde(default)]
     pub viscosity: Viscosity,
     /// Monaghan's α for `artificial`; the scale of the Lax–Friedrichs flux for `lax_friedrichs`.
@@ -429,9 +434,10 @@ pub struct WaterSpec {
     #[serde(default)]
     pub drop_height: f64,
     /// Adjust the masses so that the SPH depth equals the stated depth at every particle (a lake
-    /// starts at rest). Changes the volume slightly at free edges.
+    /// starts at rest; `cpu::balance`). Default: on for a still, flat `level` (a lake at rest by
+    /// definition), off otherwise. The volume arrived at is reported against the one asked for.
     #[serde(default)]
-    pub balance: bool,
+    pub balance: Option<bool>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

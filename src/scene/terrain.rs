@@ -128,6 +128,54 @@ impl Heightfield {
         self.sample(p).0
     }
 
+    /// The bed as particles of support `radius` see it (Vacondio et al. 2012 read the bed from
+    /// DEM points through a Shepard-normalised kernel sum): a separable product of 1D Wendland
+    /// C2 weights of support `radius`, normalised over the cells inside the grid. Features
+    /// narrower than the kernel cannot be represented by the particles' depth, so a lake at rest
+    /// over them cannot be balanced; over the smoothed bed it can. The NoData mask is kept.
+    pub fn smoothed(&self, radius: f64) -> Heightfield {
+        let weights = |cell: f64| -> Vec<f64> {
+            let reach = (radius / cell).floor() as usize;
+            (0..=reach)
+                .map(|k| {
+                    let q = k as f64 * cell / radius;
+                    if q < 1.0 {
+                        (1.0 - q).powi(3) * (1.0 + 3.0 * q)
+                    } else {
+                        0.0
+                    }
+                })
+                .collect()
+        };
+        let pass =
+            |src: &[f64], n: usize, m: usize, w: &[f64], at: &dyn Fn(usize, usize) -> usize| {
+                // Smooths along the axis of length n for each of the m lines.
+                let mut out = vec![0.0; src.len()];
+                for line in 0..m {
+                    for k in 0..n {
+                        let (mut sum, mut norm) = (0.0, 0.0);
+                        let lo = k.saturating_sub(w.len() - 1);
+                        let hi = (k + w.len() - 1).min(n - 1);
+                        for l in lo..=hi {
+                            let wk = w[k.abs_diff(l)];
+                            sum += wk * src[at(l, line)];
+                            norm += wk;
+                        }
+                        out[at(k, line)] = sum / norm;
+                    }
+                }
+                out
+            };
+        let nx = self.nx;
+        let along_x = pass(&self.z, self.nx, self.ny, &weights(self.dx), &|k, line| {
+            line * nx + k
+        });
+        let z = pass(&along_x, self.ny, self.nx, &weights(self.dy), &|k, line| {
+            k * nx + line
+        });
+        Heightfield { z, ..self.clone() }
+    }
+
     pub fn min_max(&self) -> (f64, f64) {
         self.z
             .iter()
@@ -253,6 +301,33 @@ fn lattice(i: i64, j: i64, seed: u64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn smoothing_keeps_planes_inside_and_levels_a_one_cell_pit() {
+        let plane = Heightfield::from_fn(40, 30, 1.0, 1.0, |x, y| 2.0 + 0.3 * x - 0.1 * y);
+        let s = plane.smoothed(4.0);
+        // Symmetric weights: a plane is kept exactly away from the edges (4 cells in).
+        for j in 4..26 {
+            for i in 4..36 {
+                assert!((s.at(i, j) - plane.at(i, j)).abs() < 1e-12, "({i}, {j})");
+            }
+        }
+        // Shepard normalisation: a constant is kept everywhere, edges included.
+        let flat = Heightfield::from_fn(10, 10, 1.0, 1.0, |_, _| 7.0).smoothed(3.0);
+        assert!(flat.z.iter().all(|z| (z - 7.0).abs() < 1e-12));
+        // A one-cell pit 10 m deep is spread over the kernel: far shallower, same volume.
+        let mut pit = Heightfield::from_fn(21, 21, 1.0, 1.0, |_, _| 0.0);
+        pit.z[10 * 21 + 10] = -10.0;
+        pit.nodata[0] = true;
+        let s = pit.smoothed(3.0);
+        assert!(
+            s.at(10, 10) > -3.0 && s.at(10, 10) < 0.0,
+            "{}",
+            s.at(10, 10)
+        );
+        assert!((s.z.iter().sum::<f64>() + 10.0).abs() < 1e-9);
+        assert!(s.nodata[0], "the NoData mask is kept");
+    }
 
     #[test]
     fn bilinear_is_exact_on_planes() {

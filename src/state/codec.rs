@@ -5,7 +5,7 @@
 use super::{Clock, Particles, SolverState};
 use glam::DVec2;
 
-pub const MAGIC: &[u8; 12] = b"FRESHETSTA03";
+pub const MAGIC: &[u8; 12] = b"FRESHETSTA04";
 
 pub fn encode(s: &SolverState) -> Vec<u8> {
     let mut w = Writer(MAGIC.to_vec());
@@ -34,7 +34,16 @@ pub fn encode(s: &SolverState) -> Vec<u8> {
     for v in [&p.pos, &p.prev, &p.vel, &p.acc] {
         w.vec2s(v);
     }
-    for v in [&p.mass, &p.rho, &p.h, &p.omega, &p.z, &p.vz, &p.restraint] {
+    for v in [
+        &p.mass,
+        &p.rho,
+        &p.h,
+        &p.omega,
+        &p.z,
+        &p.vz,
+        &p.restraint,
+        &p.area,
+    ] {
         w.f64s(v);
     }
     w.0
@@ -77,6 +86,7 @@ pub fn decode(bytes: &[u8], inflows: usize) -> Result<SolverState, String> {
         z: r.f64s()?,
         vz: r.f64s()?,
         restraint: r.f64s()?,
+        area: r.f64s()?,
     };
     r.done()?;
     if !particles.consistent() {
@@ -226,6 +236,7 @@ mod tests {
             p.z.push(if i == 1 { 3.0 } else { f64::NAN });
             p.vz.push(0.0);
             p.restraint.push(0.0);
+            p.area.push(0.01);
         }
         SolverState {
             clock: Clock {

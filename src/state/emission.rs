@@ -60,6 +60,7 @@ impl Emitter {
     /// Rejection-samples a free point of inflow `f`'s region from the random stream.
     pub fn draw(&mut self, f: usize) -> Option<DVec2> {
         let (lo, hi) = self.inflows[f].region.bbox();
+        let (lo, hi) = (lo.max(DVec2::ZERO), hi.min(self.size).max(lo));
         for _ in 0..TRIES {
             let u = DVec2::new(rng::uniform(&mut self.rng), rng::uniform(&mut self.rng));
             let q = lo + (hi - lo) * u;

@@ -27,6 +27,10 @@ pub struct Particles {
     pub z: Vec<f64>,
     pub vz: Vec<f64>,
     pub restraint: Vec<f64>,
+    /// Rest area A_i (m²): the bed area the particle covers at its rest density ρ0_i = m_i/A_i,
+    /// which sets its smoothing length h = h0 (ρ0_i/ρ_i)^½ (paper eq 10). Δx² as placed or
+    /// emitted; m_i/ρ_i after a lake is balanced (`cpu::balance`), so h stays h0 at rest.
+    pub area: Vec<f64>,
 }
 
 impl Particles {
@@ -49,7 +53,7 @@ impl Particles {
                 self.$v.retain(|_| { let kept = keep[k]; k += 1; kept });
             )*};
         }
-        compact!(id, pos, prev, vel, acc, mass, rho, h, omega, z, vz, restraint);
+        compact!(id, pos, prev, vel, acc, mass, rho, h, omega, z, vz, restraint, area);
     }
 
     /// The lengths of every array agree.
@@ -67,6 +71,7 @@ impl Particles {
             self.z.len(),
             self.vz.len(),
             self.restraint.len(),
+            self.area.len(),
         ]
         .iter()
         .all(|&l| l == n)

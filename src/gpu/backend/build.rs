@@ -216,7 +216,8 @@ impl GpuBackend {
     pub fn with_context(ctx: GpuContext, scene: &Scene) -> Result<GpuBackend> {
         // The reference places the water and balances its masses, so both backends start from
         // one initial state; from here on the GPU backend owns its state.
-        let host = CpuBackend::new(scene);
+        let host = CpuBackend::new(scene)?;
+        let notes = crate::backend::Backend::notes(&host);
         let prm = *host.params();
         let dx = host.spacing();
         let tables = Tables::build(&host);
@@ -306,6 +307,7 @@ impl GpuBackend {
             params,
             fixed_dt: fixed_dt.unwrap_or(0.0),
             tables,
+            notes,
             written: vec![0; inflows],
             taken: vec![0; inflows],
             emission: plan,

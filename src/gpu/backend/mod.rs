@@ -78,6 +78,8 @@ pub struct GpuBackend {
     /// Kept to rebuild the buffers when the particle capacity grows.
     tables: build::Tables,
     emission: build::EmissionPlan,
+    /// The reference's notes on the initial state it built (`Backend::notes`).
+    notes: Vec<String>,
     /// Per queue: points written to its device ring and points the device has taken, both
     /// counted since the last upload. The host queue holds the `written − taken` untaken
     /// points and any drawn since; only those past `written` are uploaded.
@@ -160,6 +162,10 @@ impl GpuBackend {
 impl Backend for GpuBackend {
     fn name(&self) -> String {
         format!("gpu ({})", self.ctx.describe())
+    }
+
+    fn notes(&self) -> Vec<String> {
+        self.notes.clone()
     }
 
     fn time(&self) -> f64 {

@@ -126,6 +126,7 @@ impl GpuBackend {
             p.z.push(if z.abs() < 1e38 { z as f64 } else { f64::NAN });
             p.vz.push(pz[i][3] as f64);
             p.restraint.push(ax[i][2] as f64);
+            p.area.push(ax[i][3] as f64);
         }
         Ok(p)
     }

@@ -53,7 +53,7 @@ impl GpuBackend {
                 parts.z[i] as f32
             };
             pz.push([pr.x as f32, pr.y as f32, z, parts.vz[i] as f32]);
-            ax.push(f32x4(a.x, a.y, parts.restraint[i], 0.0));
+            ax.push(f32x4(a.x, a.y, parts.restraint[i], parts.area[i]));
         }
         let off = 16 * at as u64;
         q.write_buffer(&s.pv, off, bytemuck::cast_slice(&pv));

@@ -1,0 +1,92 @@
+//! Lakes at rest (issue 8): a `level` block is balanced by default, the volume it arrived at is
+//! reported, and on the CPU backend it starts (and for a while stays) at rest on real terrain.
+
+mod common;
+
+use freshet::backend::Backend;
+use freshet::cpu::CpuBackend;
+use freshet::scene::Scene;
+
+const ZURICH: &str = r#"
+[terrain]
+kind = "file"
+path = "data:terrain/zh_dem_25.tif"
+[particles]
+spacing = 200.0
+[time]
+end = 60.0
+output_every = 10.0
+[[water]]
+region = { rect = [677562.5, 243862.5, 687537.5, 253012.5] }
+level = 450.0
+"#;
+
+fn zurich(extra: &str) -> Option<Scene> {
+    common::data_dir()?;
+    let text = format!("{ZURICH}{extra}");
+    let here = std::path::Path::new(".");
+    Some(Scene::from_text(&text, "zurich.toml", "zurich", here, &[]).unwrap())
+}
+
+#[test]
+fn a_level_block_on_real_terrain_is_balanced_and_stays_at_rest_on_the_cpu() {
+    let Some(s) = zurich("") else { return };
+    let mut b = CpuBackend::new(&s).unwrap();
+    let notes = b.notes();
+    assert_eq!(notes.len(), 1, "{notes:?}");
+    assert!(
+        notes[0].contains("balanced as a lake at rest") && notes[0].contains("asked"),
+        "{}",
+        notes[0]
+    );
+    let report = b.balance_report().unwrap();
+    assert!(report.residual < 1e-12, "residual {}", report.residual);
+    let blk = &report.blocks[0];
+    // The balanced volume is near the one asked for (shoreline particles dropped).
+    let change = (blk.volume_balanced / blk.volume_asked - 1.0).abs();
+    assert!(change < 0.05, "volume changed by {change}");
+    let e0 = b.stats().unwrap().energy;
+    b.advance_to(60.0).unwrap();
+    let st = b.stats().unwrap();
+    assert!(
+        st.max_speed < 1e-8,
+        "max speed {:.3e} m/s after 60 s",
+        st.max_speed
+    );
+    assert!(
+        ((st.energy - e0) / e0).abs() < 1e-12,
+        "energy {e0} → {}",
+        st.energy
+    );
+}
+
+#[test]
+fn balance_false_keeps_the_lattice_masses_and_the_lake_moves() {
+    let Some(s) = zurich("balance = false\n") else {
+        return;
+    };
+    let mut b = CpuBackend::new(&s).unwrap();
+    assert!(b.notes().is_empty());
+    b.advance_to(60.0).unwrap();
+    // Without balancing the kernel-smoothed depth is not the stated one: the water moves.
+    assert!(b.stats().unwrap().max_speed > 1e-3);
+}
+
+#[test]
+fn the_lattice_spans_the_domain_in_whole_cells() {
+    let Some(s) = zurich("") else { return };
+    let b = CpuBackend::new(&s).unwrap();
+    let snap = b.snapshot().unwrap();
+    let (w, h) = (s.params.width as f64, s.params.height as f64);
+    let (cx, cy) = (w / (w / s.spacing).round(), h / (h / s.spacing).round());
+    assert!((cx / s.spacing - 1.0).abs() < 0.5 / (w / s.spacing).round());
+    // Every particle at a cell centre: each closed edge is half a cell from its nearest ones.
+    for p in &snap.pos {
+        let (fx, fy) = (p.x / cx - 0.5, p.y / cy - 0.5);
+        assert!(
+            (fx - fx.round()).abs() < 1e-6 && (fy - fy.round()).abs() < 1e-6,
+            "{p}"
+        );
+        assert!(p.x >= 0.5 * cx - 1e-6 && p.x <= w - 0.5 * cx + 1e-6, "{p}");
+    }
+}
