@@ -92,6 +92,19 @@ pub enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Stiff and extreme cases (real-terrain lakes, a stiff gas law, thin films, jets, corners,
+    /// NoData), each with a pass criterion, on each backend; writes stress.md and stress.csv.
+    Stress {
+        /// Backends to run, comma-separated.
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "cpu,gpu")]
+        backend: Vec<BackendChoice>,
+        /// Directory for stress.md and stress.csv.
+        #[arg(long, default_value = "out/stress")]
+        out: PathBuf,
+        /// Only the cases whose name contains this.
+        #[arg(long)]
+        case: Option<String>,
+    },
     /// Analytic benchmarks: error against run time, per spacing.
     Validate {
         /// Directory holding the validation scenes.

@@ -26,6 +26,9 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             json,
             out,
         }) => crate::bench::cmd_bench(&backend, &particles, steps, json, out.as_deref()),
+        Some(Command::Stress { backend, out, case }) => {
+            crate::stress::cmd_stress(&backend, &out, case.as_deref())
+        }
         Some(Command::Validate {
             scenes,
             backend,

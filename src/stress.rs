@@ -1,0 +1,491 @@
+//! `freshet stress`: stiff and extreme cases that break naive SPH-SWE solvers, each run on every
+//! backend asked for and judged by explicit criteria (docs/architecture.md §8, "Stress"):
+//! NaN-free, particles never inside obstacles, NoData or outside a closed domain, the volume
+//! ledger, a maximum speed against a physical bound, energy not growing without a source, and
+//! a bounded neighbour count. Writes `stress.md` and `stress.csv`; fails if any case fails.
+
+use crate::backend::{make_backend, Backend, BackendChoice};
+use crate::error::{Error, Result};
+use crate::scene::Scene;
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
+/// What a case must show besides the common criteria.
+#[derive(Clone, Copy)]
+enum Expect {
+    /// A lake at rest: max and p99 speed at the end, relative energy drift.
+    Rest { max: f64, p99: f64 },
+    /// Flow: speed under the physical bound, energy not growing by more than 1 %.
+    Flow,
+    /// The scene must be refused before it steps, naming the stable dt.
+    RefusedFixedDt,
+}
+
+struct Case {
+    name: &'static str,
+    what: &'static str,
+    /// Scene text (TOML); `{dir}` is the stress output directory (for generated DEMs).
+    scene: String,
+    end: f64,
+    expect: Expect,
+}
+
+/// One case on one backend.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Outcome {
+    pub case: String,
+    pub backend: String,
+    pub pass: bool,
+    pub particles: u64,
+    pub nan: u64,
+    pub ledger_max: f64,
+    pub max_speed: f64,
+    pub speed_bound: f64,
+    pub p99_speed: f64,
+    pub energy_growth: f64,
+    pub neighbours_max: u32,
+    pub neighbour_bound: u32,
+    pub h_min: f64,
+    pub h_max: f64,
+    pub misplaced: u64,
+    pub wall_s: f64,
+    /// Why it failed (or what it was refused with).
+    pub note: String,
+}
+
+const LAKE_RUN: &str = "[time]\nend = 300.0\noutput_every = 30.0\n";
+
+fn cases() -> Vec<Case> {
+    let lake = |name, what, body: &str| Case {
+        name,
+        what,
+        scene: format!("{body}{LAKE_RUN}"),
+        end: 300.0,
+        expect: Expect::Rest {
+            max: 1e-2,
+            p99: 1e-3,
+        },
+    };
+    vec![
+        lake(
+            "lake_zurich",
+            "Zürich DEM filled to 450 m (200 m spacing)",
+            "[terrain]\nkind = \"file\"\npath = \"data:terrain/zh_dem_25.tif\"\n[particles]\nspacing = 200.0\n\
+             [[water]]\nregion = { rect = [-1e9, -1e9, 1e9, 1e9] }\nlevel = 450.0\n",
+        ),
+        lake(
+            "lake_jacksboro",
+            "Jacksboro DEM filled to 400 m (400 m spacing)",
+            "[terrain]\nkind = \"file\"\npath = \"data:terrain/jacksboro_fault_dem.npz\"\n[particles]\nspacing = 400.0\n\
+             [[water]]\nregion = { rect = [-1e9, -1e9, 1e9, 1e9] }\nlevel = 400.0\n",
+        ),
+        lake(
+            "lake_merewether",
+            "Merewether, edges closed, NoData walls, houses, filled to 21 m (4 m spacing)",
+            "[terrain]\nkind = \"file\"\npath = \"data:merewether/topography1.asc\"\nnodata = \"wall\"\n\
+             [particles]\nspacing = 4.0\n[[water]]\nregion = { rect = [-1e9, -1e9, 1e9, 1e9] }\nlevel = 21.0\n\
+             [[obstacle]]\nkind = \"polygon\"\nfiles = \"data:merewether/houses/*.csv\"\n",
+        ),
+        Case {
+            name: "stiff_gas_fixed_dt",
+            what: "gas law with k × 100 and a fixed dt far above its CFL bound",
+            scene: "[terrain]\nkind = \"flat\"\nsize = [4.0, 1.0]\ncell = 0.05\n[particles]\nspacing = 0.05\n\
+                    [model]\npressure = \"gas\"\ngas_k = 1000.0\n[time]\nend = 1.0\ndt = 0.05\noutput_every = 0.5\n\
+                    [[water]]\nregion = { rect = [0.0, 0.0, 1.0, 1.0] }\ndepth = 0.5\n"
+                .into(),
+            end: 1.0,
+            expect: Expect::RefusedFixedDt,
+        },
+        Case {
+            name: "stiff_gas_substepped",
+            what: "the same, with time.substep = true",
+            scene: "[terrain]\nkind = \"flat\"\nsize = [4.0, 1.0]\ncell = 0.05\n[particles]\nspacing = 0.05\n\
+                    [model]\npressure = \"gas\"\ngas_k = 1000.0\n[time]\nend = 0.2\ndt = 0.05\nsubstep = true\noutput_every = 0.05\n\
+                    [[water]]\nregion = { rect = [0.0, 0.0, 1.0, 1.0] }\ndepth = 0.5\n"
+                .into(),
+            end: 0.2,
+            expect: Expect::Flow,
+        },
+        Case {
+            name: "thin_film",
+            what: "a 1 mm film spreading down a 5 % slope",
+            scene: "[terrain]\nkind = \"slope\"\nsize = [10.0, 2.0]\ncell = 0.05\nslope = [-0.05, 0.0]\n\
+                    [particles]\nspacing = 0.05\n[time]\nend = 5.0\noutput_every = 0.5\n\
+                    [[water]]\nregion = { rect = [0.0, 0.0, 2.0, 2.0] }\ndepth = 0.001\n"
+                .into(),
+            end: 5.0,
+            expect: Expect::Flow,
+        },
+        Case {
+            name: "deep_beside_shallow",
+            what: "water 100 m deep beside 1 cm deep (smoothing lengths far apart)",
+            scene: "[terrain]\nkind = \"flat\"\nsize = [400.0, 40.0]\ncell = 2.0\n[particles]\nspacing = 4.0\n\
+                    [time]\nend = 10.0\noutput_every = 1.0\n\
+                    [[water]]\nregion = { rect = [0.0, 0.0, 100.0, 40.0] }\ndepth = 100.0\n\
+                    [[water]]\nregion = { rect = [100.0, 0.0, 400.0, 40.0] }\ndepth = 0.01\n"
+                .into(),
+            end: 10.0,
+            expect: Expect::Flow,
+        },
+        Case {
+            name: "corners",
+            what: "water thrown at 3 m/s into a corner of the closed domain",
+            scene: "[terrain]\nkind = \"flat\"\nsize = [4.0, 4.0]\ncell = 0.05\n[particles]\nspacing = 0.05\n\
+                    [time]\nend = 3.0\noutput_every = 0.25\n\
+                    [[water]]\nregion = { rect = [2.0, 2.0, 3.5, 3.5] }\ndepth = 0.1\nvelocity = [2.1, 2.1]\n"
+                .into(),
+            end: 3.0,
+            expect: Expect::Flow,
+        },
+        Case {
+            name: "jet_into_wall",
+            what: "a supercritical inflow jet (Froude 5) into a box of boundary particles",
+            scene: "[terrain]\nkind = \"flat\"\nsize = [12.0, 4.0]\ncell = 0.05\n[particles]\nspacing = 0.1\n\
+                    [boundary]\nwest = \"open\"\n[time]\nend = 4.0\noutput_every = 0.5\n\
+                    [[inflow]]\nregion = { rect = [0.2, 1.6, 0.6, 2.4] }\ndischarge = 0.4\nemit_depth = 0.1\nvelocity = [4.95, 0.0]\n\
+                    [[obstacle]]\nkind = \"box\"\nrect = [8.0, 0.5, 9.0, 3.5]\n"
+                .into(),
+            end: 4.0,
+            expect: Expect::Flow,
+        },
+        Case {
+            name: "dam_break_zurich",
+            what: "a 20 m dam break on the Zürich slopes (100 m spacing)",
+            scene: "[terrain]\nkind = \"file\"\npath = \"data:terrain/zh_dem_25.tif\"\n[particles]\nspacing = 100.0\n\
+                    [time]\nend = 120.0\noutput_every = 10.0\n\
+                    [[water]]\nregion = { rect = [680000.0, 247000.0, 682000.0, 249000.0] }\ndepth = 20.0\n"
+                .into(),
+            end: 120.0,
+            expect: Expect::Flow,
+        },
+        Case {
+            name: "nodata_release",
+            what: "water released over Merewether's NoData-bordered terrain (4 m spacing)",
+            scene: "[terrain]\nkind = \"file\"\npath = \"data:merewether/topography1.asc\"\nnodata = \"wall\"\n\
+                    [particles]\nspacing = 4.0\n[time]\nend = 60.0\noutput_every = 10.0\n\
+                    [[water]]\nregion = { rect = [382300.0, 6354400.0, 382450.0, 6354550.0] }\ndepth = 2.0\n"
+                .into(),
+            end: 60.0,
+            expect: Expect::Flow,
+        },
+    ]
+}
+
+/// Runs every case on every backend; writes `stress.md` and `stress.csv` into `out`.
+pub fn cmd_stress(backends: &[BackendChoice], out: &Path, only: Option<&str>) -> Result<()> {
+    std::fs::create_dir_all(out).map_err(|e| Error::output_io(out, e))?;
+    let mut results = Vec::new();
+    println!(
+        "{:<22} {:<6} {:>5} {:>9} {:>9} {:>9} {:>10} {:>9} {:>6} {:>7}  note",
+        "case",
+        "backend",
+        "ok",
+        "max |v|",
+        "bound",
+        "p99 |v|",
+        "ledger",
+        "dE/E",
+        "nb max",
+        "wall s"
+    );
+    for case in cases() {
+        if only.is_some_and(|o| !case.name.contains(o)) {
+            continue;
+        }
+        for &choice in backends {
+            let r = run_case(&case, choice, out);
+            println!(
+                "{:<22} {:<6} {:>5} {:>9.2e} {:>9.2e} {:>9.2e} {:>10.1e} {:>9.1e} {:>6} {:>7.1}  {}",
+                r.case,
+                r.backend,
+                if r.pass { "yes" } else { "NO" },
+                r.max_speed,
+                r.speed_bound,
+                r.p99_speed,
+                r.ledger_max,
+                r.energy_growth,
+                r.neighbours_max,
+                r.wall_s,
+                r.note
+            );
+            results.push(r);
+        }
+    }
+    write_reports(&results, out)?;
+    let failed = results.iter().filter(|r| !r.pass).count();
+    if failed > 0 {
+        return Err(Error::run(format!(
+            "{failed} of {} stress runs failed (see {})",
+            results.len(),
+            out.join("stress.md").display()
+        )));
+    }
+    Ok(())
+}
+
+fn backend_name(choice: BackendChoice) -> String {
+    format!("{choice:?}").to_lowercase()
+}
+
+fn run_case(case: &Case, choice: BackendChoice, out: &Path) -> Outcome {
+    let mut o = Outcome {
+        case: case.name.into(),
+        backend: backend_name(choice),
+        pass: false,
+        particles: 0,
+        nan: 0,
+        ledger_max: 0.0,
+        max_speed: 0.0,
+        speed_bound: f64::INFINITY,
+        p99_speed: 0.0,
+        energy_growth: 0.0,
+        neighbours_max: 0,
+        neighbour_bound: 0,
+        h_min: f64::NAN,
+        h_max: f64::NAN,
+        misplaced: 0,
+        wall_s: 0.0,
+        note: String::new(),
+    };
+    let start = Instant::now();
+    let text = format!("name = \"{}\"\n{}", case.name, case.scene);
+    let file = format!("{}.toml", case.name);
+    let scene = match Scene::from_text(&text, &file, case.name, out, &[]) {
+        Ok(s) => s,
+        Err(e) => {
+            let msg = e.to_string();
+            // Refused up front, as bad input naming the stable dt: what the stiff case wants.
+            o.pass = matches!(case.expect, Expect::RefusedFixedDt)
+                && matches!(e, Error::BadInput(_))
+                && msg.contains("breaks the CFL bound");
+            o.note = format!("refused: {}", msg.lines().next().unwrap_or(""));
+            return o;
+        }
+    };
+    let mut b = match make_backend(&scene, choice) {
+        Ok(b) => b,
+        Err(e) => {
+            o.note = format!("no backend: {e}");
+            return o;
+        }
+    };
+    o.backend = backend_name(choice);
+    o.speed_bound = speed_bound(&scene);
+    let h_max = scene.params.h_max as f64;
+    // Particles within h_max at twice the lattice density: a bound that only clumping breaks.
+    o.neighbour_bound = (2.0 * std::f64::consts::PI * (h_max / scene.spacing).powi(2)) as u32;
+    let verdict = drive(&mut *b, &scene, case, &mut o);
+    o.wall_s = start.elapsed().as_secs_f64();
+    match (verdict, case.expect) {
+        (Err(e), Expect::RefusedFixedDt) => {
+            let msg = e.to_string();
+            o.pass = msg.contains("fixed dt too large") && b.steps() == 0;
+            o.note = format!("refused: {msg}");
+        }
+        (Ok(()), Expect::RefusedFixedDt) => {
+            o.note = "ran although its dt breaks the CFL bound".into()
+        }
+        (Err(e), _) => o.note = e.to_string(),
+        (Ok(()), expect) => {
+            let mut why = Vec::new();
+            if o.nan > 0 {
+                why.push(format!("{} NaN", o.nan));
+            }
+            if o.misplaced > 0 {
+                why.push(format!(
+                    "{} particles in obstacles, NoData or outside",
+                    o.misplaced
+                ));
+            }
+            if o.ledger_max > 1e-6 {
+                why.push(format!("ledger {:.1e} > 1e-6", o.ledger_max));
+            }
+            if o.neighbours_max > o.neighbour_bound {
+                why.push(format!(
+                    "neighbours {} > {}",
+                    o.neighbours_max, o.neighbour_bound
+                ));
+            }
+            match expect {
+                Expect::Rest { max, p99 } => {
+                    if o.max_speed > max {
+                        why.push(format!("max speed {:.1e} > {max:.0e}", o.max_speed));
+                    }
+                    if o.p99_speed > p99 {
+                        why.push(format!("p99 speed {:.1e} > {p99:.0e}", o.p99_speed));
+                    }
+                    if o.energy_growth > 1e-6 {
+                        why.push(format!("energy +{:.1e} > 1e-6", o.energy_growth));
+                    }
+                }
+                Expect::Flow => {
+                    if o.max_speed > o.speed_bound {
+                        why.push(format!(
+                            "speed {:.2} > bound {:.2}",
+                            o.max_speed, o.speed_bound
+                        ));
+                    }
+                    // The gas law's pressure energy is not in the SWE energy: not judged.
+                    let swe = scene.params.pressure() == crate::model::params::Pressure::Swe;
+                    if swe && scene.inflows.is_empty() && o.energy_growth > 0.01 {
+                        why.push(format!("energy +{:.1e} > 1 %", o.energy_growth));
+                    }
+                }
+                Expect::RefusedFixedDt => unreachable!(),
+            }
+            o.pass = why.is_empty();
+            o.note = why.join("; ");
+        }
+    }
+    o
+}
+
+/// Steps the case frame by frame, keeping the worst figures; Err on an instability.
+fn drive(b: &mut dyn Backend, scene: &Scene, case: &Case, o: &mut Outcome) -> Result<()> {
+    let first = b.stats()?;
+    o.particles = first.active + first.airborne;
+    let e0 = first.energy;
+    let every = scene.spec.time.output_every;
+    let mut k = 1u64;
+    loop {
+        let t = (k as f64 * every).min(case.end);
+        b.advance_to(t)?;
+        let st = b.stats()?;
+        o.nan = o.nan.max(st.nan_count);
+        o.ledger_max = o.ledger_max.max(st.ledger_error);
+        // A lake is judged at the end; a flow by its fastest moment.
+        o.max_speed = match case.expect {
+            Expect::Rest { .. } => st.max_speed,
+            _ => o.max_speed.max(st.max_speed),
+        };
+        o.p99_speed = st.p99_speed;
+        o.neighbours_max = o.neighbours_max.max(st.neighbours_max);
+        if e0 != 0.0 {
+            o.energy_growth = o.energy_growth.max((st.energy - e0) / e0.abs());
+        }
+        if t >= case.end {
+            break;
+        }
+        k += 1;
+    }
+    let snap = b.snapshot()?;
+    o.h_min = snap.h.iter().copied().fold(f64::INFINITY, f64::min);
+    o.h_max = snap.h.iter().copied().fold(0.0, f64::max);
+    let (w, h) = (scene.params.width as f64, scene.params.height as f64);
+    o.misplaced = snap
+        .pos
+        .iter()
+        .filter(|p| {
+            scene.obstacles.iter().any(|r| r.contains(**p))
+                || scene.terrain.is_nodata_at(**p)
+                || p.x < 0.0
+                || p.y < 0.0
+                || p.x > w
+                || p.y > h
+        })
+        .count() as u64;
+    Ok(())
+}
+
+/// The fastest water can physically go here: free fall over the terrain's relief and the
+/// deepest initial water (the dam-break front speed 2√(g d)), plus the inflow speed.
+fn speed_bound(scene: &Scene) -> f64 {
+    let g = scene.params.gravity as f64;
+    let (lo, hi) = scene.terrain.min_max();
+    let deepest = scene
+        .water
+        .iter()
+        .map(|w| match w.depth {
+            crate::scene::Depth::Uniform(d) => d,
+            crate::scene::Depth::Surface { level, .. } => (level - lo).max(0.0),
+        })
+        .fold(0.0, f64::max);
+    let inflow = scene
+        .inflows
+        .iter()
+        .map(|f| f.velocity.length() + 2.0 * (g * f.emit_depth).sqrt())
+        .fold(0.0, f64::max);
+    let start = scene
+        .water
+        .iter()
+        .map(|w| w.velocity.length())
+        .fold(0.0, f64::max);
+    // The gas law's own wave speed √(k/ρw · ρ) (k × 100 makes it far above √(g d)).
+    let gas = if scene.params.pressure() == crate::model::params::Pressure::Gas {
+        let p = &scene.params;
+        2.0 * (p.gas_k as f64 * deepest * p.water_density as f64 / p.gas_rho0 as f64).sqrt()
+    } else {
+        0.0
+    };
+    (2.0 * g * (hi - lo)).sqrt() + 2.0 * (g * deepest).sqrt() + inflow + start + gas
+}
+
+fn write_reports(results: &[Outcome], out: &Path) -> Result<()> {
+    let mut csv = String::from(
+        "case,backend,pass,particles,nan,ledger_max,max_speed,speed_bound,p99_speed,energy_growth,\
+         neighbours_max,neighbour_bound,h_min,h_max,misplaced,wall_s,note\n",
+    );
+    for r in results {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{:e},{:e},{:e},{:e},{:e},{},{},{:e},{:e},{},{:.2},\"{}\"",
+            r.case,
+            r.backend,
+            r.pass,
+            r.particles,
+            r.nan,
+            r.ledger_max,
+            r.max_speed,
+            r.speed_bound,
+            r.p99_speed,
+            r.energy_growth,
+            r.neighbours_max,
+            r.neighbour_bound,
+            r.h_min,
+            r.h_max,
+            r.misplaced,
+            r.wall_s,
+            r.note.replace('"', "'")
+        );
+    }
+    crate::report::write_atomic(&out.join("stress.csv"), csv.as_bytes())?;
+    let mut md = String::from(
+        "# freshet stress\n\nCriteria: no NaN; no particle in an obstacle, a NoData cell or outside \
+         the domain; ledger ≤ 1e-6; neighbours ≤ 2π (h_max/Δx)² (twice the lattice count within \
+         h_max: only clumping breaks it); lakes: max speed ≤ 1e-2 m/s, p99 ≤ 1e-3 m/s and energy \
+         growth ≤ 1e-6 at 300 s; flows: max speed ≤ √(2g relief) + 2√(g d_max) + inflow and \
+         start speeds, energy growth ≤ 1 % without a source; the stiff fixed dt must be refused \
+         before the first step.\n\n\
+         | case | backend | pass | particles | max speed | bound | p99 | ledger | energy growth | \
+         neighbours (bound) | h min–max | wall s | note |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let what: std::collections::HashMap<&str, &str> =
+        cases().iter().map(|c| (c.name, c.what)).collect();
+    for r in results {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {:.2e} | {:.2e} | {:.2e} | {:.1e} | {:.1e} | {} ({}) | {:.3}–{:.3} | {:.1} | {} |",
+            r.case,
+            r.backend,
+            if r.pass { "yes" } else { "**no**" },
+            r.particles,
+            r.max_speed,
+            r.speed_bound,
+            r.p99_speed,
+            r.ledger_max,
+            r.energy_growth,
+            r.neighbours_max,
+            r.neighbour_bound,
+            r.h_min,
+            r.h_max,
+            r.wall_s,
+            r.note.replace('|', "/")
+        );
+    }
+    md.push_str("\nCases:\n\n");
+    for c in cases() {
+        let _ = writeln!(md, "- `{}`: {}", c.name, what[c.name]);
+    }
+    crate::report::write_atomic(&out.join("stress.md"), md.as_bytes())
+}
