@@ -162,7 +162,8 @@ impl CpuBackend {
     /// half a spacing from the nearest particles, so an edge's mirror images continue the
     /// lattice without a gap (a gap is a hole in the water that a lake at rest would fill).
     fn place_initial_water(&mut self, scene: &Scene) {
-        let extent = DVec2::new(self.prm.width as f64, self.prm.height as f64);
+        // The extent in f64 (the f32 one in `prm` would move a lattice of exact cells).
+        let extent = DVec2::new(self.terrain.width(), self.terrain.height());
         let cells = (extent / self.spacing).round().max(DVec2::ONE);
         let cell = extent / cells;
         let area = cell.x * cell.y;
