@@ -249,6 +249,9 @@ fn cmd_check(path: &Path, args: &SceneArgs) -> Result<()> {
     let t = &scene.terrain;
     let (zmin, zmax) = t.min_max();
     println!("scene '{}' is valid", scene.name);
+    for note in backend.notes() {
+        println!("{note}");
+    }
     println!(
         "terrain: {} × {} cells of {} × {} m, heights {zmin:.3} … {zmax:.3} m, lower-left corner ({}, {}){}",
         t.nx,
