@@ -25,10 +25,19 @@ enum Expect {
 struct Case {
     name: &'static str,
     what: &'static str,
-    /// Scene text (TOML); `{dir}` is the stress output directory (for generated DEMs).
+    /// Scene text (TOML): its `time.end` is how long the case runs.
     scene: String,
-    end: f64,
     expect: Expect,
+}
+
+/// A flow case: judged by the speed bound and the energy.
+fn flow(name: &'static str, what: &'static str, scene: &str) -> Case {
+    Case {
+        name,
+        what,
+        scene: scene.into(),
+        expect: Expect::Flow,
+    }
 }
 
 /// One case on one backend.
@@ -61,7 +70,6 @@ fn cases() -> Vec<Case> {
         name,
         what,
         scene: format!("{body}{LAKE_RUN}"),
-        end: 300.0,
         expect: Expect::Rest {
             max: 1e-2,
             p99: 1e-3,
@@ -94,81 +102,59 @@ fn cases() -> Vec<Case> {
                     [model]\npressure = \"gas\"\ngas_k = 1000.0\n[time]\nend = 1.0\ndt = 0.05\noutput_every = 0.5\n\
                     [[water]]\nregion = { rect = [0.0, 0.0, 1.0, 1.0] }\ndepth = 0.5\n"
                 .into(),
-            end: 1.0,
             expect: Expect::RefusedFixedDt,
         },
-        Case {
-            name: "stiff_gas_substepped",
-            what: "the same, with time.substep = true",
-            scene: "[terrain]\nkind = \"flat\"\nsize = [4.0, 1.0]\ncell = 0.05\n[particles]\nspacing = 0.05\n\
+        flow(
+            "stiff_gas_substepped",
+            "the same, with time.substep = true",
+            "[terrain]\nkind = \"flat\"\nsize = [4.0, 1.0]\ncell = 0.05\n[particles]\nspacing = 0.05\n\
                     [model]\npressure = \"gas\"\ngas_k = 1000.0\n[time]\nend = 0.2\ndt = 0.05\nsubstep = true\noutput_every = 0.05\n\
-                    [[water]]\nregion = { rect = [0.0, 0.0, 1.0, 1.0] }\ndepth = 0.5\n"
-                .into(),
-            end: 0.2,
-            expect: Expect::Flow,
-        },
-        Case {
-            name: "thin_film",
-            what: "a 1 mm film spreading down a 5 % slope",
-            scene: "[terrain]\nkind = \"slope\"\nsize = [10.0, 2.0]\ncell = 0.05\nslope = [-0.05, 0.0]\n\
+                    [[water]]\nregion = { rect = [0.0, 0.0, 1.0, 1.0] }\ndepth = 0.5\n",
+        ),
+        flow(
+            "thin_film",
+            "a 1 mm film spreading down a 5 % slope",
+            "[terrain]\nkind = \"slope\"\nsize = [10.0, 2.0]\ncell = 0.05\nslope = [-0.05, 0.0]\n\
                     [particles]\nspacing = 0.05\n[time]\nend = 5.0\noutput_every = 0.5\n\
-                    [[water]]\nregion = { rect = [0.0, 0.0, 2.0, 2.0] }\ndepth = 0.001\n"
-                .into(),
-            end: 5.0,
-            expect: Expect::Flow,
-        },
-        Case {
-            name: "deep_beside_shallow",
-            what: "water 100 m deep beside 1 cm deep (smoothing lengths far apart)",
-            scene: "[terrain]\nkind = \"flat\"\nsize = [400.0, 40.0]\ncell = 2.0\n[particles]\nspacing = 4.0\n\
+                    [[water]]\nregion = { rect = [0.0, 0.0, 2.0, 2.0] }\ndepth = 0.001\n",
+        ),
+        flow(
+            "deep_beside_shallow",
+            "water 100 m deep beside 1 cm deep (smoothing lengths far apart)",
+            "[terrain]\nkind = \"flat\"\nsize = [400.0, 40.0]\ncell = 2.0\n[particles]\nspacing = 4.0\n\
                     [time]\nend = 10.0\noutput_every = 1.0\n\
                     [[water]]\nregion = { rect = [0.0, 0.0, 100.0, 40.0] }\ndepth = 100.0\n\
-                    [[water]]\nregion = { rect = [100.0, 0.0, 400.0, 40.0] }\ndepth = 0.01\n"
-                .into(),
-            end: 10.0,
-            expect: Expect::Flow,
-        },
-        Case {
-            name: "corners",
-            what: "water thrown at 3 m/s into a corner of the closed domain",
-            scene: "[terrain]\nkind = \"flat\"\nsize = [4.0, 4.0]\ncell = 0.05\n[particles]\nspacing = 0.05\n\
+                    [[water]]\nregion = { rect = [100.0, 0.0, 400.0, 40.0] }\ndepth = 0.01\n",
+        ),
+        flow(
+            "corners",
+            "water thrown at 3 m/s into a corner of the closed domain",
+            "[terrain]\nkind = \"flat\"\nsize = [4.0, 4.0]\ncell = 0.05\n[particles]\nspacing = 0.05\n\
                     [time]\nend = 3.0\noutput_every = 0.25\n\
-                    [[water]]\nregion = { rect = [2.0, 2.0, 3.5, 3.5] }\ndepth = 0.1\nvelocity = [2.1, 2.1]\n"
-                .into(),
-            end: 3.0,
-            expect: Expect::Flow,
-        },
-        Case {
-            name: "jet_into_wall",
-            what: "a supercritical inflow jet (Froude 5) into a box of boundary particles",
-            scene: "[terrain]\nkind = \"flat\"\nsize = [12.0, 4.0]\ncell = 0.05\n[particles]\nspacing = 0.1\n\
+                    [[water]]\nregion = { rect = [2.0, 2.0, 3.5, 3.5] }\ndepth = 0.1\nvelocity = [2.1, 2.1]\n",
+        ),
+        flow(
+            "jet_into_wall",
+            "a supercritical inflow jet (Froude 5) into a box of boundary particles",
+            "[terrain]\nkind = \"flat\"\nsize = [12.0, 4.0]\ncell = 0.05\n[particles]\nspacing = 0.1\n\
                     [boundary]\nwest = \"open\"\n[time]\nend = 4.0\noutput_every = 0.5\n\
                     [[inflow]]\nregion = { rect = [0.2, 1.6, 0.6, 2.4] }\ndischarge = 0.4\nemit_depth = 0.1\nvelocity = [4.95, 0.0]\n\
-                    [[obstacle]]\nkind = \"box\"\nrect = [8.0, 0.5, 9.0, 3.5]\n"
-                .into(),
-            end: 4.0,
-            expect: Expect::Flow,
-        },
-        Case {
-            name: "dam_break_zurich",
-            what: "a 20 m dam break on the Zürich slopes (100 m spacing)",
-            scene: "[terrain]\nkind = \"file\"\npath = \"data:terrain/zh_dem_25.tif\"\n[particles]\nspacing = 100.0\n\
+                    [[obstacle]]\nkind = \"box\"\nrect = [8.0, 0.5, 9.0, 3.5]\n",
+        ),
+        flow(
+            "dam_break_zurich",
+            "a 20 m dam break on the Zürich slopes (100 m spacing)",
+            "[terrain]\nkind = \"file\"\npath = \"data:terrain/zh_dem_25.tif\"\n[particles]\nspacing = 100.0\n\
                     [time]\nend = 120.0\noutput_every = 10.0\n\
-                    [[water]]\nregion = { rect = [680000.0, 247000.0, 682000.0, 249000.0] }\ndepth = 20.0\n"
-                .into(),
-            end: 120.0,
-            expect: Expect::Flow,
-        },
-        Case {
-            name: "nodata_release",
-            what: "water released over Merewether's NoData-bordered terrain (4 m spacing)",
-            scene: "[terrain]\nkind = \"file\"\npath = \"data:merewether/topography1.asc\"\nnodata = \"wall\"\n\
+                    [[water]]\nregion = { rect = [680000.0, 247000.0, 682000.0, 249000.0] }\ndepth = 20.0\n",
+        ),
+        flow(
+            "nodata_release",
+            "water released over Merewether's NoData-bordered terrain (4 m spacing)",
+            "[terrain]\nkind = \"file\"\npath = \"data:merewether/topography1.asc\"\nnodata = \"wall\"\n\
                     [particles]\nspacing = 4.0\n[time]\nend = 60.0\noutput_every = 10.0\n\
-                    [[water]]\nregion = { rect = [382300.0, 6354400.0, 382450.0, 6354550.0] }\ndepth = 2.0\n"
-                .into(),
-            end: 60.0,
-            expect: Expect::Flow,
-        },
+                    [[water]]\nregion = { rect = [382300.0, 6354400.0, 382450.0, 6354550.0] }\ndepth = 2.0\n",
+        ),
     ]
 }
 
@@ -346,10 +332,10 @@ fn drive(b: &mut dyn Backend, scene: &Scene, case: &Case, o: &mut Outcome) -> Re
     let first = b.stats()?;
     o.particles = first.active + first.airborne;
     let e0 = first.energy;
-    let every = scene.spec.time.output_every;
+    let (every, end) = (scene.spec.time.output_every, scene.spec.time.end);
     let mut k = 1u64;
     loop {
-        let t = (k as f64 * every).min(case.end);
+        let t = (k as f64 * every).min(end);
         b.advance_to(t)?;
         let st = b.stats()?;
         o.nan = o.nan.max(st.nan_count);
@@ -364,7 +350,7 @@ fn drive(b: &mut dyn Backend, scene: &Scene, case: &Case, o: &mut Outcome) -> Re
         if e0 != 0.0 {
             o.energy_growth = o.energy_growth.max((st.energy - e0) / e0.abs());
         }
-        if t >= case.end {
+        if t >= end {
             break;
         }
         k += 1;
