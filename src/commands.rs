@@ -6,6 +6,7 @@ use crate::cli::{Cli, Command, RunArgs, SceneArgs};
 use crate::cpu::CpuBackend;
 use crate::error::{Error, Result};
 use crate::model::plan::Plan;
+use crate::run::outputs::say;
 use crate::run::{run, Control, Event, RunOptions};
 use crate::scene::{Override, Scene};
 use std::io::IsTerminal;
@@ -129,7 +130,7 @@ fn cmd_run(a: RunArgs) -> Result<()> {
         ui?;
         summary?
     } else {
-        println!(
+        say(&format!(
             "freshet {}: scene '{}', backend {}, {} particles, until t = {} s{}",
             env!("CARGO_PKG_VERSION"),
             scene.name,
@@ -142,10 +143,10 @@ fn cmd_run(a: RunArgs) -> Result<()> {
                 .unwrap_or(scene.spec.time.end)
                 .min(scene.spec.time.end),
             if resume.is_some() { " (resumed)" } else { "" }
-        );
+        ))?;
         if resume.is_none() {
             for note in backend.notes() {
-                println!("  {note}");
+                say(&format!("  {note}"))?;
             }
         }
         run(
@@ -157,22 +158,23 @@ fn cmd_run(a: RunArgs) -> Result<()> {
             &mut |_| {},
         )?
     };
-    match summary.status.as_str() {
-        "stopped" => println!(
+    let closing = match summary.status.as_str() {
+        "stopped" => format!(
             "stopped at t = {} s, step {}; outputs and a checkpoint are in {}\nresume with: freshet run --resume {}",
             summary.last.t,
             summary.last.step,
             summary.dir.display(),
             summary.dir.display()
         ),
-        _ => println!(
+        _ => format!(
             "finished: t = {} s, {} steps in {:.2} s wall; run directory {}",
             summary.last.t,
             summary.last.step,
             summary.wall_s,
             summary.dir.display()
         ),
-    }
+    };
+    say(&closing)?;
     Ok(())
 }
 

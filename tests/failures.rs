@@ -622,3 +622,35 @@ fn oversized_terrains_are_refused_before_allocating() {
         assert!(err.contains(expect), "{name}: {err}");
     }
 }
+
+/// `freshet run --headless | head -1`: a closed stdout stops the log, not the run, which
+/// finishes with its files and exit 0 (it used to panic into "internal error: Broken pipe").
+#[test]
+fn a_closed_stdout_stops_the_log_not_the_run() {
+    use std::io::{BufRead, BufReader};
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(bin())
+        // 500 log lines of about 200 bytes: more than the pipe holds once it is closed.
+        .args(["run", "--headless", "--backend", "cpu", "--until", "2"])
+        .args(["--set", "time.output_every=0.004", "--out"])
+        .arg(dir.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    // The reader is dropped here: the pipe is closed.
+    assert!(first.starts_with("freshet "), "{first}");
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = run_json(&only_run_dir(dir.path()));
+    assert_eq!(run["status"], "finished");
+    assert_eq!(run["last"]["t"], 2.0);
+}

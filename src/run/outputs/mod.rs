@@ -11,7 +11,7 @@ mod stats;
 
 pub use fields::DepthFields;
 pub use gauges::Gauges;
-pub use log::LogLines;
+pub use log::{say, LogLines};
 pub use map::DashboardFeed;
 pub use max_depth::MaxDepth;
 pub use stats::StatsStream;
@@ -119,7 +119,7 @@ pub fn standard<'e, 'f: 'e>(
     }
     v.push(Box::new(DashboardFeed::new(dir, scene, events)));
     if opts.log {
-        v.push(Box::new(LogLines));
+        v.push(Box::new(LogLines::default()));
     }
     Ok(v)
 }
