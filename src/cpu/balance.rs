@@ -5,18 +5,22 @@
 //! equals the stated depth L − H(x_i) at every particle. The lattice masses give the
 //! kernel-smoothed depth instead, which differs wherever the bed is rough and at every shoreline.
 //!
-//! Balancing solves ρ_i(m) = t_i for the masses with the smoothing length held at h0 (with h
-//! free the problem is badly conditioned: h follows m, and the sweeps stall). In log space the
+//! Balancing solves ρ_i(m) = t_i for the masses with each smoothing length held (at h0 to
+//! start; with h free the problem is badly conditioned: h follows m, and the sweeps stall). In log space the
 //! sweep ln m ← ln m + ln(t/ρ) is a fixed-point iteration; Anderson acceleration (Walker & Ni
 //! 2011) makes it converge in a few hundred sweeps on real DEMs. Each balanced particle then
-//! gets the rest area A_i = m_i/ρ_i, so that the smoothing-length rule h = h0 (ρ0/ρ)^½ with
-//! ρ0 = m/A puts its h at h0 at rest: the state the sweeps balanced is the model's own.
+//! gets the rest area A_i = m_i h0²/(ρ_i h_i²), so that the smoothing-length rule
+//! h = h0 (ρ0/ρ)^½ with ρ0 = m/A gives back its held h_i at rest: the state the sweeps balanced
+//! is the model's own.
 //!
 //! Where the bed rises steeply from deep water, a shoreline particle's kernel already holds more
-//! water from its deep neighbours than its own stated depth: no positive mass balances it. A
-//! particle that supplies less than `SELF_SHARE_DROP` of its own density and would need less
-//! mass still is dropped (the shoreline moves by one particle, as a finite-volume code's wet/dry
-//! front lies on the cell whose depth it can represent), and the sweeps restart. The volume
+//! water from its deep neighbours than its own stated depth: no positive mass balances it at h0.
+//! A particle that supplies less than `SELF_SHARE_DROP` of its own density and would need less
+//! mass still has its held h shrunk by 0.8 (down to h_min), so that its density becomes more its
+//! own, and the sweeps restart; only one that cannot be balanced at h_min is dropped. Dropping
+//! instead (the first version) left the last row of particles metres deep on a gentle slope, a
+//! cliff of water whose outward motion lowers its η: there the balanced state was unstable
+//! (e-folding about 25 s on the Zürich lake against about 80 s now). The volume
 //! arrived at is reported against the one asked for; a lake that does not converge is refused.
 
 use super::CpuBackend;
@@ -124,10 +128,19 @@ impl CpuBackend {
         }
         let kernel = self.prm.kernel_kind();
         let mut accel = Anderson::new(MEMORY);
+        let mut pin_h: Vec<f64> = vec![self.prm.h0 as f64; targets.len()];
         let mut sweeps = 0;
         let mut residual = f64::INFINITY;
         while sweeps < MAX_SWEEPS {
-            let pinned: Vec<bool> = targets.iter().map(Option::is_some).collect();
+            let pinned: Vec<f64> = (0..targets.len())
+                .map(|i| {
+                    if targets[i].is_some() {
+                        pin_h[i]
+                    } else {
+                        f64::NAN
+                    }
+                })
+                .collect();
             self.density_pass_pinning(&pinned);
             // In log space the sweep m ← m t/ρ is x ← x + f with f = ln t − ln ρ.
             let idx: Vec<usize> = (0..targets.len())
@@ -144,17 +157,32 @@ impl CpuBackend {
             sweeps += 1;
             // Shoreline particles that supply almost none of their own density and would need
             // less mass still: no positive mass balances them.
+            // Shoreline particles that supply almost none of their own density and would need
+            // less mass still: a smaller kernel makes their density their own (down to h_min),
+            // else they are dropped.
+            let h_floor = self.prm.h_min as f64;
+            let mut shrunk = false;
             let keep: Vec<bool> = (0..targets.len())
                 .map(|i| match targets[i] {
                     Some((_, t)) => {
                         let own =
                             self.parts.mass[i] * kernel.w(0.0, self.parts.h[i]) / self.parts.rho[i];
-                        !(own < SELF_SHARE_DROP && t < self.parts.rho[i])
+                        if own < SELF_SHARE_DROP && t < self.parts.rho[i] {
+                            if pin_h[i] > h_floor * 1.0001 {
+                                pin_h[i] = (0.8 * pin_h[i]).max(h_floor);
+                                shrunk = true;
+                                true
+                            } else {
+                                false
+                            }
+                        } else {
+                            true
+                        }
                     }
                     None => true,
                 })
                 .collect();
-            if keep.iter().any(|k| !k) {
+            if keep.iter().any(|k| !k) || shrunk {
                 for (i, t) in targets.iter().enumerate() {
                     if let (false, Some((b, _))) = (keep[i], t) {
                         let blk = blocks.iter_mut().find(|x| x.block == *b).expect("block");
@@ -164,6 +192,7 @@ impl CpuBackend {
                 }
                 self.parts.retain(&keep);
                 retain(&mut targets, &keep);
+                retain(&mut pin_h, &keep);
                 accel = Anderson::new(MEMORY);
                 self.rebuild_sheet();
                 continue;
@@ -196,7 +225,10 @@ impl CpuBackend {
         // Rest area m/ρ: the smoothing-length rule then puts h0 at ρ = t, as the sweeps had it.
         for (i, t) in targets.iter().enumerate() {
             if t.is_some() {
-                self.parts.area[i] = self.parts.mass[i] / self.parts.rho[i];
+                // A = m h0²/(ρ h²): the rule h = h0 (m/(A ρ))^½ gives back the pinned h.
+                let h0 = self.prm.h0 as f64;
+                let hp = pin_h[i] as f32 as f64;
+                self.parts.area[i] = self.parts.mass[i] * h0 * h0 / (self.parts.rho[i] * hp * hp);
             }
         }
         self.settle_density();

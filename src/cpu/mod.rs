@@ -295,8 +295,8 @@ impl CpuBackend {
         self.density_pass_pinning(&[]);
     }
 
-    /// The density pass, with h = h0 for the particles `pinned` marks (mass balancing).
-    fn density_pass_pinning(&mut self, pinned: &[bool]) {
+    /// The density pass, with h held at `pinned[i]` where that is a number (mass balancing).
+    fn density_pass_pinning(&mut self, pinned: &[f64]) {
         let cap = self.sheet.grid.cell_size();
         let (sheet, bnd, prm) = (&self.sheet, &self.bnd, &self.prm);
         let mut fixed = *prm;
@@ -314,8 +314,14 @@ impl CpuBackend {
                         area: self.parts.area[i],
                         h_cap: cap,
                     };
-                    let pin = pinned.get(i).copied().unwrap_or(false);
-                    density::density(&q, if pin { &fixed } else { prm }, sheet, bnd)
+                    match pinned.get(i).copied().filter(|h| h.is_finite()) {
+                        Some(h) => {
+                            let mut at = fixed;
+                            at.h0 = h as f32;
+                            density::density(&q, &at, sheet, bnd)
+                        }
+                        None => density::density(&q, prm, sheet, bnd),
+                    }
                 }
             })
             .collect();
