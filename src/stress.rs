@@ -256,7 +256,6 @@ fn run_case(case: &Case, choice: BackendChoice, out: &Path) -> Outcome {
             return o;
         }
     };
-    o.backend = backend_name(choice);
     o.speed_bound = speed_bound(&scene);
     let h_max = scene.params.h_max as f64;
     // Particles within h_max at twice the lattice density: a bound that only clumping breaks.

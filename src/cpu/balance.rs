@@ -26,6 +26,7 @@
 use super::CpuBackend;
 use crate::error::{Error, Result};
 use crate::scene::Scene;
+use crate::state::retain_marked;
 
 /// Largest |ρ_i / t_i − 1| accepted.
 const TOLERANCE: f64 = 1e-12;
@@ -191,8 +192,8 @@ impl CpuBackend {
                     }
                 }
                 self.parts.retain(&keep);
-                retain(&mut targets, &keep);
-                retain(&mut pin_h, &keep);
+                retain_marked(&mut targets, &keep);
+                retain_marked(&mut pin_h, &keep);
                 accel = Anderson::new(MEMORY);
                 self.rebuild_sheet();
                 continue;
@@ -246,15 +247,6 @@ impl CpuBackend {
             residual,
         }))
     }
-}
-
-fn retain<T>(v: &mut Vec<T>, keep: &[bool]) {
-    let mut k = 0;
-    v.retain(|_| {
-        let kept = keep[k];
-        k += 1;
-        kept
-    });
 }
 
 impl CpuBackend {

@@ -34,7 +34,8 @@ pub struct Sheet {
     pub rho: Vec<f64>,
     pub h: Vec<f64>,
     pub omega: Vec<f64>,
-    /// Bed height under the real particle each entry copies (a ghost's is its source's).
+    /// Bed height under the real particle each entry copies (a ghost's is its source's); empty
+    /// unless the bed is balanced.
     pub bed: Vec<f64>,
     /// Index of the real particle each entry copies; `flip` mirrors its velocity.
     pub src: Vec<u32>,
@@ -260,13 +261,16 @@ impl CpuBackend {
             }
         }
         s.mass = s.src.iter().map(|&j| self.parts.mass[j as usize]).collect();
-        let beds: Vec<f64> = self
-            .parts
-            .pos
-            .iter()
-            .map(|&p| self.terrain.height_at(p))
-            .collect();
-        s.bed = s.src.iter().map(|&j| beds[j as usize]).collect();
+        // Only the surface-gradient form reads the bed per pair (the analytic one samples it once).
+        if prm.bed() == crate::model::params::Bed::Balanced {
+            let beds: Vec<f64> = self
+                .parts
+                .pos
+                .iter()
+                .map(|&p| self.terrain.height_at(p))
+                .collect();
+            s.bed = s.src.iter().map(|&j| beds[j as usize]).collect();
+        }
         let (lo, hi) = bounds(prm, cell);
         s.grid = NeighbourGrid::build(&s.pos, cell, lo, hi);
         self.sheet = s;

@@ -48,10 +48,7 @@ impl Particles {
     /// Keeps the particles for which `keep` is true, in order.
     pub fn retain(&mut self, keep: &[bool]) {
         macro_rules! compact {
-            ($($v:ident),*) => {$(
-                let mut k = 0;
-                self.$v.retain(|_| { let kept = keep[k]; k += 1; kept });
-            )*};
+            ($($v:ident),*) => {$( retain_marked(&mut self.$v, keep); )*};
         }
         compact!(id, pos, prev, vel, acc, mass, rho, h, omega, z, vz, restraint, area);
     }
@@ -76,6 +73,16 @@ impl Particles {
         .iter()
         .all(|&l| l == n)
     }
+}
+
+/// Keeps the entries of `v` that `keep` marks, in order (`keep` has one flag per entry).
+pub fn retain_marked<T>(v: &mut Vec<T>, keep: &[bool]) {
+    let mut k = 0;
+    v.retain(|_| {
+        let kept = keep[k];
+        k += 1;
+        kept
+    });
 }
 
 /// The non-particle part of the solver state: time, counters and the volume ledger.
