@@ -151,21 +151,37 @@ fn order_cells(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
     }
 }
 
-// Gathers the particles into the other buffer set in sorted order. A step that does not run
-// (the batch reached its target) copies in place order, so the sets still alternate.
+// Gathers the particles into the other buffer set in sorted order, in two entry points so that
+// neither binds more than 8 storage buffers (WebGPU's default per stage). A step that does not
+// run (the batch reached its target) copies in place order, so the sets still alternate.
+fn gathered(s: u32) -> u32 {
+    if (ctl.running != 0u) {
+        return order[s];
+    }
+    return s;
+}
+
+// Positions and velocities, mass/density/h/Ω, previous positions.
 @compute @workgroup_size(64)
-fn reorder(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+fn reorder_motion(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let s = linear(gid, nwg);
     if (s >= ctl.n_prev) {
         return;
     }
-    var i = s;
-    if (ctl.running != 0u) {
-        i = order[s];
-    }
+    let i = gathered(s);
     pv2[s] = pv[i];
     mr2[s] = mr[i];
     pz2[s] = pz[i];
+}
+
+// Accelerations (with the rest area) and ids.
+@compute @workgroup_size(64)
+fn reorder_rest(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let s = linear(gid, nwg);
+    if (s >= ctl.n_prev) {
+        return;
+    }
+    let i = gathered(s);
     ax2[s] = ax[i];
     ids2[s] = ids[i];
 }

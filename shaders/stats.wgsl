@@ -1,6 +1,7 @@
 // Frame statistics (docs/architecture.md §8), the twin of CpuBackend::stats, reduced on the GPU so that only
 // one record of 16 numbers and a speed histogram cross to the host:
 //   stats_partial: one record per workgroup of 64 particles (tree reduction in shared memory);
+//   stats_histogram: the wet speeds into a log histogram (for the p99);
 //   stats_final: one workgroup folds the records into partials[FINAL..].
 // Record: 0 NaN count, 1 sheet count, 2 falling count, 3 energy, 4 max speed, 5 wet count,
 // 6 Σ(ρ − ρ_ref), 7 Σ(ρ − ρ_ref)², 8 Σ restraint, 9 max restraint, 10 min ρ/ρ0, 11 max ρ/ρ0,
@@ -110,11 +111,6 @@ fn stats_partial(
                 let r0 = m.x / ax[i].w;
                 red[t][10] = m.y / r0;
                 red[t][11] = m.y / r0;
-                var bin = 0u;
-                if (speed > 0.0) {
-                    bin = u32(clamp((log2(speed) - HIST_LO) * HIST_PER_OCTAVE + 1.0, 0.0, f32(HIST_BINS - 1u)));
-                }
-                atomicAdd(&hist[bin], 1u);
             }
         }
     }
@@ -124,6 +120,25 @@ fn stats_partial(
         for (var q = 0u; q < NQ; q++) {
             partials[w * NQ + q] = red[0][q];
         }
+    }
+}
+
+// The wet-speed histogram, a pass of its own so that stats_partial binds at most 8 storage
+// buffers (WebGPU's default per stage).
+@compute @workgroup_size(64)
+fn stats_histogram(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear(gid, nwg);
+    if (i >= ctl.n_sheet) {
+        return;
+    }
+    let p = pv[i];
+    if (mr[i].y > prm.wet_depth * prm.water_density) {
+        let speed = sqrt(dot(p.zw, p.zw));
+        var bin = 0u;
+        if (speed > 0.0) {
+            bin = u32(clamp((log2(speed) - HIST_LO) * HIST_PER_OCTAVE + 1.0, 0.0, f32(HIST_BINS - 1u)));
+        }
+        atomicAdd(&hist[bin], 1u);
     }
 }
 

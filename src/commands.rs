@@ -193,11 +193,14 @@ fn cmd_adapters() -> Result<()> {
             a.device_type,
             a.driver
         );
+        if let Some(why) = &a.unfit {
+            println!("    cannot run the GPU backend: {why}");
+        }
     }
     if !list.iter().any(|a| a.chosen) {
         println!("WGPU_ADAPTER_NAME matches none of these");
     } else {
-        println!("* = the adapter `--backend gpu` (and `auto`) would use");
+        println!("* = the adapter `--backend gpu` would use; `auto` tries them in this order, then the CPU");
     }
     Ok(())
 }

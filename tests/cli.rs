@@ -421,12 +421,12 @@ fn gpu_backend_runs_or_says_there_is_no_adapter() {
     }
 }
 
-/// Without a Vulkan driver the only adapter may be OpenGL's, which cannot bind the GPU backend's
-/// storage buffers: `auto` then runs on the CPU and says why, `--backend gpu` is refused (exit 2)
-/// with the limit, the value needed and the adapter. Without any adapter, `auto` runs on the CPU
-/// and `--backend gpu` says there is none.
+/// Without a Vulkan driver the only adapter may be OpenGL's (16 storage buffers per stage; every
+/// pipeline binds at most 8): `auto` and `--backend gpu` run the solver on it, and it agrees with
+/// the CPU backend. Without any adapter, `auto` runs on the CPU and `--backend gpu` says there is
+/// none. Under CI the GL adapter must be there (the workflow installs Mesa's EGL).
 #[test]
-fn without_vulkan_auto_falls_back_and_gpu_is_refused_with_the_limit() {
+fn without_vulkan_the_gl_adapter_runs_the_solver() {
     let dir = tempfile::tempdir().unwrap();
     let no_vulkan = |args: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_freshet"))
@@ -440,42 +440,67 @@ fn without_vulkan_auto_falls_back_and_gpu_is_refused_with_the_limit() {
     let listed = String::from_utf8_lossy(&no_vulkan(&["adapters"]).stdout).to_string();
     let gl = listed.contains("Gl");
     eprintln!("adapters without Vulkan:\n{listed}");
-    let auto = no_vulkan(&["run", "--headless", "--until", "1", "--out", "o"]);
-    let out = String::from_utf8_lossy(&auto.stdout);
-    assert!(
-        auto.status.success(),
-        "{}",
-        String::from_utf8_lossy(&auto.stderr)
-    );
-    assert!(out.contains("backend cpu"), "auto runs on the CPU: {out}");
-    let gpu = no_vulkan(&[
-        "run",
-        "--headless",
-        "--until",
-        "1",
-        "--backend",
-        "gpu",
-        "--out",
-        "p",
-    ]);
-    let err = String::from_utf8_lossy(&gpu.stderr);
-    assert_eq!(gpu.status.code(), Some(2), "{err}");
-    assert!(
-        !dir.path().join("p").exists()
-            || std::fs::read_dir(dir.path().join("p"))
-                .unwrap()
-                .next()
-                .is_none()
-    );
-    if gl {
-        assert!(out.contains("auto fell back to the CPU"), "{out}");
+    if std::env::var_os("CI").is_some() {
         assert!(
-            err.contains("max_storage_buffers_per_shader_stage") && err.contains("Gl"),
-            "{err}"
+            gl,
+            "CI needs Mesa's GL adapter (libegl1, libgl1-mesa-dri): {listed}"
         );
-    } else {
-        assert!(err.contains("no GPU adapter"), "{err}");
     }
+    assert!(!listed.contains("cannot run"), "{listed}");
+    let run = |backend: &str, out: &str| {
+        let o = no_vulkan(&[
+            "run",
+            "--headless",
+            "--until",
+            "1",
+            "--backend",
+            backend,
+            "--out",
+            out,
+        ]);
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout).to_string(),
+            String::from_utf8_lossy(&o.stderr).to_string(),
+        )
+    };
+    let (code, out, err) = run("auto", "auto");
+    assert_eq!(code, Some(0), "{err}");
+    let (gcode, gout, gerr) = run("gpu", "gpu");
+    if !gl {
+        assert!(out.contains("backend cpu"), "auto runs on the CPU: {out}");
+        assert_eq!(gcode, Some(2), "{gerr}");
+        assert!(gerr.contains("no GPU adapter"), "{gerr}");
+        return;
+    }
+    assert!(
+        out.contains("backend gpu (") && out.contains("Gl"),
+        "auto runs on GL: {out}"
+    );
+    assert_eq!(gcode, Some(0), "{gerr}");
+    assert!(gout.contains("Gl"), "{gout}");
+    // The GL run agrees with the CPU reference (f32 against f64, 1 s of the default scene).
+    let (ccode, _, cerr) = run("cpu", "cpu");
+    assert_eq!(ccode, Some(0), "{cerr}");
+    let last = |sub: &str| -> serde_json::Value {
+        let d = std::fs::read_dir(dir.path().join(sub))
+            .unwrap()
+            .next()
+            .unwrap()
+            .unwrap()
+            .path();
+        let text = std::fs::read_to_string(d.join("stats.jsonl")).unwrap();
+        serde_json::from_str(text.lines().last().unwrap()).unwrap()
+    };
+    let (g, c) = (last("gpu"), last("cpu"));
+    for key in ["max_speed", "density_spread", "energy", "volume"] {
+        let (a, b) = (g[key].as_f64().unwrap(), c[key].as_f64().unwrap());
+        assert!(
+            (a - b).abs() <= 1e-3 * b.abs().max(1e-9),
+            "{key}: GL {a} against CPU {b}"
+        );
+    }
+    assert_eq!(g["active"], c["active"]);
 }
 
 /// More malformed inputs, one of each kind a user can hand over: scene keys out of range,

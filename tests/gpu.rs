@@ -352,8 +352,7 @@ fn gpu_lakes_stay_at_rest() {
 #[test]
 fn scenes_too_large_for_the_adapter_are_refused_with_the_number() {
     use freshet::gpu::resident::Sizes;
-    let mut limits = wgpu::Limits::default();
-    let e = Sizes {
+    let small = Sizes {
         capacity: 1000,
         max_cells: 100,
         batch: 64,
@@ -362,15 +361,19 @@ fn scenes_too_large_for_the_adapter_are_refused_with_the_number() {
         boundary_cells: 1,
         geo: 0,
         emit_words: 0,
-    }
-    .check(&limits)
-    .unwrap_err()
-    .to_string();
+    };
+    // Every pipeline fits WebGPU's default of 8 storage buffers per stage; the downlevel
+    // minimum of 4 is refused, naming the widest entry point.
+    let limits = wgpu::Limits::default();
+    assert!(small.check(&limits).is_ok());
+    let e = small
+        .check(&wgpu::Limits::downlevel_defaults())
+        .unwrap_err()
+        .to_string();
     assert!(
-        e.contains("24 storage buffers") && e.contains("allows 8"),
+        e.contains("up to 8 storage buffers") && e.contains("allows 4"),
         "{e}"
     );
-    limits.max_storage_buffers_per_shader_stage = 24;
     let sizes = |capacity| Sizes {
         capacity,
         max_cells: 10_000,

@@ -22,19 +22,33 @@ pub fn make_backend(scene: &Scene, choice: BackendChoice) -> Result<Box<dyn Back
     match choice {
         BackendChoice::Cpu => Ok(Box::new(CpuBackend::new(scene)?)),
         BackendChoice::Gpu => Ok(Box::new(GpuBackend::new(scene)?)),
-        BackendChoice::Auto => match GpuContext::new()? {
-            Some(ctx) => {
-                match GpuBackend::with_context(ctx, scene) {
-                    Ok(g) => Ok(Box::new(g)),
-                    // The adapter cannot run this scene (a limit): the CPU can.
-                    Err(Error::BadInput(why)) => Ok(Box::new(CpuBackend::with_note(
-                        scene,
-                        format!("auto fell back to the CPU: {why}"),
-                    )?)),
-                    Err(e) => Err(e),
+        BackendChoice::Auto => {
+            // Each adapter in turn, best first; an adapter that cannot run this scene (a limit)
+            // is passed over, and the CPU, which can, comes last. Why is said in the name.
+            let mut passed_over = Vec::new();
+            for ctx in GpuContext::each() {
+                let built = ctx.and_then(|ctx| GpuBackend::with_context(ctx, scene));
+                match built {
+                    Ok(g) => {
+                        return Ok(match passed_over.is_empty() {
+                            true => Box::new(g),
+                            false => Box::new(g.with_note(format!(
+                                "auto passed over: {}",
+                                passed_over.join("; ")
+                            ))),
+                        });
+                    }
+                    Err(Error::BadInput(why)) => passed_over.push(why),
+                    Err(e) => return Err(e),
                 }
             }
-            None => Ok(Box::new(CpuBackend::new(scene)?)),
-        },
+            if passed_over.is_empty() {
+                return Ok(Box::new(CpuBackend::new(scene)?));
+            }
+            Ok(Box::new(CpuBackend::with_note(
+                scene,
+                format!("auto fell back to the CPU: {}", passed_over.join("; ")),
+            )?))
+        }
     }
 }

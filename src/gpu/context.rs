@@ -15,6 +15,8 @@ pub struct AdapterSummary {
     pub driver: String,
     /// Would be chosen.
     pub chosen: bool,
+    /// Why the GPU backend cannot run on it (a limit it lacks), if it cannot.
+    pub unfit: Option<String>,
 }
 
 pub struct GpuContext {
@@ -49,15 +51,15 @@ fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
 
 /// All adapters, with the one [`GpuContext::new`] would take marked.
 pub fn adapters() -> Vec<AdapterSummary> {
-    let all = pollster::block_on(
-        instance().enumerate_adapters(wgpu::Backends::from_env().unwrap_or(wgpu::Backends::all())),
-    );
+    let all = ranked();
     let infos: Vec<wgpu::AdapterInfo> = all.iter().map(|a| a.get_info()).collect();
     let chosen = choose(&infos);
     infos
         .iter()
+        .zip(&all)
         .enumerate()
-        .map(|(k, i)| AdapterSummary {
+        .map(|(k, (i, a))| AdapterSummary {
+            unfit: required_limits(&a.limits()).err(),
             name: i.name.clone(),
             backend: format!("{:?}", i.backend),
             device_type: format!("{:?}", i.device_type),
@@ -80,13 +82,55 @@ fn choose(infos: &[wgpu::AdapterInfo]) -> Option<usize> {
         .min_by_key(|&k| rank(&infos[k]))
 }
 
+/// The limits the GPU backend's pipelines need, on an adapter that allows `adapter`: the
+/// downlevel defaults raised to the storage buffers per stage the binding plan needs, two bind
+/// groups (the probe's points are the second), full-width dispatches, and the adapter's own
+/// buffer-size limits (the particle buffers grow during a run). Refused with the limit, the
+/// value needed and the value allowed when the adapter falls short.
+pub fn required_limits(adapter: &wgpu::Limits) -> std::result::Result<wgpu::Limits, String> {
+    let plan = super::bindings::plan();
+    let need = wgpu::Limits {
+        max_storage_buffers_per_shader_stage: plan.storage_per_stage,
+        max_bind_groups: 2,
+        max_compute_workgroups_per_dimension: super::resident::MAX_DIM,
+        max_compute_invocations_per_workgroup: 256,
+        max_compute_workgroup_size_x: 256,
+        max_storage_buffer_binding_size: adapter.max_storage_buffer_binding_size,
+        max_buffer_size: adapter.max_buffer_size,
+        ..wgpu::Limits::downlevel_defaults()
+    };
+    let mut short = Vec::new();
+    need.check_limits_with_fail_fn(adapter, false, |name, needed, allowed| {
+        let why = if name == "max_storage_buffers_per_shader_stage" {
+            format!(" ({} in {})", plan.widest.1, plan.widest.0)
+        } else {
+            String::new()
+        };
+        short.push(format!("{name}: needs {needed}{why}, allows {allowed}"));
+    });
+    if short.is_empty() {
+        Ok(need)
+    } else {
+        Err(format!(
+            "the GPU backend's pipelines need more than this adapter allows: {}",
+            short.join("; ")
+        ))
+    }
+}
+
+/// Every adapter the environment allows, best first (the order `auto` tries them in).
+fn ranked() -> Vec<wgpu::Adapter> {
+    let mut all = pollster::block_on(
+        instance().enumerate_adapters(wgpu::Backends::from_env().unwrap_or(wgpu::Backends::all())),
+    );
+    all.sort_by_key(|a| rank(&a.get_info()));
+    all
+}
+
 impl GpuContext {
     /// The chosen adapter's device, or `Ok(None)` when there is no adapter at all.
     pub fn new() -> Result<Option<GpuContext>> {
-        let inst = instance();
-        let all = pollster::block_on(
-            inst.enumerate_adapters(wgpu::Backends::from_env().unwrap_or(wgpu::Backends::all())),
-        );
+        let all = ranked();
         let infos: Vec<wgpu::AdapterInfo> = all.iter().map(|a| a.get_info()).collect();
         let Some(k) = choose(&infos) else {
             if let Ok(w) = std::env::var("WGPU_ADAPTER_NAME") {
@@ -100,20 +144,40 @@ impl GpuContext {
             }
             return Ok(None);
         };
-        let adapter = &all[k];
-        let limits = adapter.limits();
+        GpuContext::open(&all[k]).map(Some)
+    }
+
+    /// A device on each adapter `WGPU_ADAPTER_NAME` allows, best first, opened lazily; an
+    /// adapter that cannot run the backend yields its refusal (a `BadInput`) instead.
+    pub fn each() -> impl Iterator<Item = Result<GpuContext>> {
+        let wanted = std::env::var("WGPU_ADAPTER_NAME")
+            .ok()
+            .map(|s| s.to_lowercase());
+        ranked()
+            .into_iter()
+            .filter(move |a| {
+                wanted
+                    .as_ref()
+                    .is_none_or(|w| a.get_info().name.to_lowercase().contains(w))
+            })
+            .map(|a| GpuContext::open(&a))
+    }
+
+    /// Opens a device on `adapter` with only the limits the pipelines need.
+    fn open(adapter: &wgpu::Adapter) -> Result<GpuContext> {
+        let info = adapter.get_info();
+        let name = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
+        let required = required_limits(&adapter.limits())
+            .map_err(|why| Error::bad(format!("{why} (adapter {name})")))?;
         let desc = wgpu::DeviceDescriptor {
             label: Some("freshet"),
             required_features: wgpu::Features::empty(),
-            required_limits: limits.clone(),
+            required_limits: required,
             ..Default::default()
         };
-        let (device, queue) = pollster::block_on(adapter.request_device(&desc)).map_err(|e| {
-            Error::run(format!(
-                "cannot open the GPU device on {}: {e}",
-                infos[k].name
-            ))
-        })?;
+        let (device, queue) = pollster::block_on(adapter.request_device(&desc))
+            .map_err(|e| Error::run(format!("cannot open the GPU device on {name}: {e}")))?;
+        let limits = device.limits();
         let faults = Arc::new(Mutex::new(Vec::new()));
         let sink = faults.clone();
         device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
@@ -127,13 +191,13 @@ impl GpuContext {
                 f.push(format!("GPU device lost ({reason:?}): {msg}"));
             }
         });
-        Ok(Some(GpuContext {
+        Ok(GpuContext {
             device,
             queue,
-            info: infos[k].clone(),
+            info,
             limits,
             faults,
-        }))
+        })
     }
 
     /// The first error met outside an error scope, or a lost device, since the last call.
@@ -160,5 +224,25 @@ impl GpuContext {
             None => Ok(out),
             Some(e) => Err(Error::run(format!("GPU validation error in {what}: {e}"))),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_adapter_short_of_a_limit_is_refused_with_the_limit_and_the_value_needed() {
+        let need = required_limits(&wgpu::Limits::default()).unwrap();
+        // Only what the pipelines need: not the adapter's 8 (or Vulkan's hundreds) if fewer do.
+        assert!(need.max_storage_buffers_per_shader_stage <= 8);
+        assert_eq!(need.max_bind_groups, 2);
+        let e = required_limits(&wgpu::Limits::downlevel_defaults()).unwrap_err();
+        assert!(
+            e.contains("max_storage_buffers_per_shader_stage: needs")
+                && e.contains("allows 4")
+                && e.contains(".wgsl"),
+            "{e}"
+        );
     }
 }

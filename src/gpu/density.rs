@@ -2,7 +2,7 @@
 //! Newton smoothing; boundary particles; mirror images across closed edges). The twin of
 //! `cpu::density::density`.
 
-use super::resident::{kernels, Kernel, Layouts};
+use super::resident::{kernels, Bind, Kernel, Layouts};
 use super::GpuContext;
 use crate::error::Result;
 
@@ -17,7 +17,7 @@ impl DensityPass {
             "density.wgsl",
             include_str!("../../shaders/density.wgsl"),
             &[("density", 64)],
-            &layouts.main,
+            layouts,
             constants,
         )?;
         Ok(DensityPass {
@@ -25,7 +25,7 @@ impl DensityPass {
         })
     }
 
-    pub fn record(&self, pass: &mut wgpu::ComputePass, n: u32, max_dim: u32) {
-        self.density.dispatch(pass, n, max_dim);
+    pub fn record(&self, pass: &mut wgpu::ComputePass, b: Bind, n: u32, max_dim: u32) {
+        self.density.dispatch(pass, b, n, max_dim);
     }
 }

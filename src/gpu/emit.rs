@@ -2,7 +2,7 @@
 //! a time, from points the host samples ahead with the CPU backend's sampler. The twin of
 //! `CpuBackend::emit`. Also the layout of the emission table the pass reads.
 
-use super::resident::{kernels, Kernel, Layouts};
+use super::resident::{kernels, Bind, Kernel, Layouts};
 use super::GpuContext;
 use crate::error::Result;
 use crate::scene::sources::Hydrograph;
@@ -22,14 +22,14 @@ impl EmitPass {
             "emit.wgsl",
             include_str!("../../shaders/emit.wgsl"),
             &[("emit_particles", 1)],
-            &layouts.main,
+            layouts,
             constants,
         )?;
         Ok(EmitPass { emit: k.remove(0) })
     }
 
-    pub fn record(&self, pass: &mut wgpu::ComputePass) {
-        self.emit.dispatch_groups(pass, 1);
+    pub fn record(&self, pass: &mut wgpu::ComputePass, b: Bind) {
+        self.emit.dispatch_groups(pass, b, 1);
     }
 }
 

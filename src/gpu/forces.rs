@@ -2,7 +2,7 @@
 //! dissipation and boundary particles, and the sheet depth under falling water. The twin of
 //! `cpu::forces::acceleration`.
 
-use super::resident::{kernels, Kernel, Layouts};
+use super::resident::{kernels, Bind, Kernel, Layouts};
 use super::GpuContext;
 use crate::error::Result;
 
@@ -17,7 +17,7 @@ impl ForcesPass {
             "forces.wgsl",
             include_str!("../../shaders/forces.wgsl"),
             &[("forces", 64)],
-            &layouts.main,
+            layouts,
             constants,
         )?;
         Ok(ForcesPass {
@@ -25,7 +25,7 @@ impl ForcesPass {
         })
     }
 
-    pub fn record(&self, pass: &mut wgpu::ComputePass, n: u32, max_dim: u32) {
-        self.forces.dispatch(pass, n, max_dim);
+    pub fn record(&self, pass: &mut wgpu::ComputePass, b: Bind, n: u32, max_dim: u32) {
+        self.forces.dispatch(pass, b, n, max_dim);
     }
 }

@@ -3,7 +3,7 @@
 //! next step's reductions and finiteness checks. The twin of `CpuBackend::step_once` and
 //! `cpu::integrate`.
 
-use super::resident::{kernels, Kernel, Layouts};
+use super::resident::{kernels, Bind, Kernel, Layouts};
 use super::GpuContext;
 use crate::error::Result;
 
@@ -20,7 +20,7 @@ impl IntegratePass {
             "integrate.wgsl",
             include_str!("../../shaders/integrate.wgsl"),
             &[("step_begin", 1), ("kick_drift", 64), ("kick", 64)],
-            &layouts.main,
+            layouts,
             constants,
         )?
         .into_iter();
@@ -33,13 +33,13 @@ impl IntegratePass {
     }
 
     /// dt and this step's grid, then the first half kick and the drift.
-    pub fn record_begin(&self, pass: &mut wgpu::ComputePass, n: u32, max_dim: u32) {
-        self.step_begin.dispatch_groups(pass, 1);
-        self.kick_drift.dispatch(pass, n, max_dim);
+    pub fn record_begin(&self, pass: &mut wgpu::ComputePass, b: Bind, n: u32, max_dim: u32) {
+        self.step_begin.dispatch_groups(pass, b, 1);
+        self.kick_drift.dispatch(pass, b, n, max_dim);
     }
 
     /// The second half kick and the reductions for the next dt.
-    pub fn record_end(&self, pass: &mut wgpu::ComputePass, n: u32, max_dim: u32) {
-        self.kick.dispatch(pass, n, max_dim);
+    pub fn record_end(&self, pass: &mut wgpu::ComputePass, b: Bind, n: u32, max_dim: u32) {
+        self.kick.dispatch(pass, b, n, max_dim);
     }
 }

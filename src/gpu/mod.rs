@@ -2,6 +2,8 @@
 //!
 //! - [`context`]: adapter selection and the device;
 //! - [`resident`]: the parameter/control blocks, the buffers and the one shared binding table;
+//! - [`bindings`]: which of those bindings each entry point uses (naga reflection), so every
+//!   pipeline layout holds only its own (at most 8 storage buffers);
 //! - one pass per WGSL file, each with its Rust owner: [`sort`] (`shaders/sort.wgsl`),
 //!   [`density`], [`forces`], [`integrate`], [`emit`], [`stats`], [`probe`]; `shaders/common.wgsl` is the
 //!   header every pass is compiled with;
@@ -9,6 +11,7 @@
 //!   [`crate::backend::Backend`].
 
 pub mod backend;
+pub mod bindings;
 pub mod context;
 pub mod density;
 pub mod emit;

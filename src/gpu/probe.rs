@@ -1,7 +1,7 @@
 //! The probe pass (`shaders/probe.wgsl`): depth and speed at field cells, gauges and the
 //! dashboard map, gathered over the sorted grid (the twin of `CpuBackend::depth_point`).
 
-use super::resident::{kernels, Kernel, Layouts};
+use super::resident::{kernels, Bind, Kernel, Layouts};
 use super::GpuContext;
 use crate::error::Result;
 
@@ -16,13 +16,13 @@ impl ProbePass {
             "probe.wgsl",
             include_str!("../../shaders/probe.wgsl"),
             &[("probe_points", 64)],
-            &layouts.probe_pipeline,
+            layouts,
             constants,
         )?;
         Ok(ProbePass { probe: k.remove(0) })
     }
 
-    pub fn record(&self, pass: &mut wgpu::ComputePass, points: u32, max_dim: u32) {
-        self.probe.dispatch(pass, points, max_dim);
+    pub fn record(&self, pass: &mut wgpu::ComputePass, b: Bind, points: u32, max_dim: u32) {
+        self.probe.dispatch(pass, b, points, max_dim);
     }
 }

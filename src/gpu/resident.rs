@@ -216,10 +216,12 @@ impl Sizes {
                 )));
             }
         }
+        let plan = super::bindings::plan();
         let per_stage = limits.max_storage_buffers_per_shader_stage;
-        if per_stage < 24 {
+        if per_stage < plan.storage_per_stage {
             return Err(Error::bad(format!(
-                "the GPU backend binds 24 storage buffers per pass; this adapter allows {per_stage} (max_storage_buffers_per_shader_stage)"
+                "the GPU backend binds up to {} storage buffers per pass ({} in {}); this adapter allows {per_stage} (max_storage_buffers_per_shader_stage)",
+                plan.storage_per_stage, plan.widest.1, plan.widest.0
             )));
         }
         if limits.max_compute_workgroups_per_dimension < MAX_DIM {
@@ -257,20 +259,28 @@ pub struct StaticData<'a> {
     pub emit: &'a [u32],
 }
 
-/// The bind-group and pipeline layouts every pass shares (built once per device).
+/// The layouts of the binding plan (`bindings::plan`): per slot, a group-0 layout of only the
+/// buffers its entry points use and the pipeline layout over it (with the probe's group 1
+/// where the slot uses it). Built once per device.
 pub struct Layouts {
-    pub step: wgpu::BindGroupLayout,
+    pub groups: Vec<wgpu::BindGroupLayout>,
+    pub pipelines: Vec<wgpu::PipelineLayout>,
     pub probe: wgpu::BindGroupLayout,
-    pub main: wgpu::PipelineLayout,
-    pub probe_pipeline: wgpu::PipelineLayout,
 }
 
-fn storage_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+/// Layout entry of `@group(0) @binding(b)` in common.wgsl: 0 is the uniform parameter block,
+/// the rest are storage buffers.
+fn layout_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+    let ty = if binding == 0 {
+        wgpu::BufferBindingType::Uniform
+    } else {
+        wgpu::BufferBindingType::Storage { read_only: false }
+    };
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility: wgpu::ShaderStages::COMPUTE,
         ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Storage { read_only: false },
+            ty,
             has_dynamic_offset: false,
             min_binding_size: None,
         },
@@ -278,47 +288,62 @@ fn storage_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
     }
 }
 
+/// The set bits of `mask`, lowest first.
+fn bits(mask: u32) -> impl Iterator<Item = u32> {
+    (0..32).filter(move |b| mask & (1 << b) != 0)
+}
+
 impl Layouts {
     pub fn new(ctx: &GpuContext) -> Result<Layouts> {
         let dev = &ctx.device;
+        let plan = super::bindings::plan();
         ctx.checked("the bind-group layouts", || {
-            let mut entries = vec![wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            }];
-            entries.extend((1..=23).map(storage_entry));
-            let step = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("freshet step"),
-                entries: &entries,
-            });
             let probe = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("freshet probe"),
-                entries: &[storage_entry(0)],
+                entries: &[layout_entry(1)].map(|e| wgpu::BindGroupLayoutEntry { binding: 0, ..e }),
             });
-            let main = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("freshet step"),
-                bind_group_layouts: &[Some(&step)],
-                immediate_size: 0,
-            });
-            let probe_pipeline = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("freshet probe"),
-                bind_group_layouts: &[Some(&step), Some(&probe)],
-                immediate_size: 0,
-            });
+            let groups: Vec<wgpu::BindGroupLayout> = plan
+                .slots
+                .iter()
+                .map(|u| {
+                    let entries: Vec<_> = bits(u.group0).map(layout_entry).collect();
+                    dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                        label: Some("freshet pass"),
+                        entries: &entries,
+                    })
+                })
+                .collect();
+            let pipelines = plan
+                .slots
+                .iter()
+                .zip(&groups)
+                .map(|(u, g)| {
+                    let with_probe = [Some(g), Some(&probe)];
+                    dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                        label: Some("freshet pass"),
+                        bind_group_layouts: if u.group1 != 0 {
+                            &with_probe
+                        } else {
+                            &with_probe[..1]
+                        },
+                        immediate_size: 0,
+                    })
+                })
+                .collect();
             Layouts {
-                step,
+                groups,
+                pipelines,
                 probe,
-                main,
-                probe_pipeline,
             }
         })
     }
+}
+
+/// The bind groups of one buffer set: what a [`Kernel`] binds before it dispatches.
+#[derive(Clone, Copy)]
+pub struct Bind<'a> {
+    groups: &'a [[wgpu::BindGroup; 2]],
+    set: usize,
 }
 
 pub struct Resident {
@@ -338,7 +363,19 @@ pub struct Resident {
     pub partials: wgpu::Buffer,
     pub hist: wgpu::Buffer,
     pub emit: wgpu::Buffer,
-    pub groups: [wgpu::BindGroup; 2],
+    /// Per layout slot, the bind groups with set 0 and set 1 as the current one.
+    pub groups: Vec<[wgpu::BindGroup; 2]>,
+}
+
+impl Resident {
+    /// Binding with buffer set `set` as the current particles (and 1 − set as the gather
+    /// target).
+    pub fn bind(&self, set: usize) -> Bind<'_> {
+        Bind {
+            groups: &self.groups,
+            set,
+        }
+    }
 }
 
 pub const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
@@ -434,21 +471,27 @@ impl Resident {
                     &hist,
                     &emit,
                 ];
-                let entries: Vec<wgpu::BindGroupEntry> = bufs
+                layouts
+                    .groups
                     .iter()
-                    .enumerate()
-                    .map(|(b, buf)| wgpu::BindGroupEntry {
-                        binding: b as u32,
-                        resource: buf.as_entire_binding(),
+                    .zip(&super::bindings::plan().slots)
+                    .map(|(layout, usage)| {
+                        let entries: Vec<wgpu::BindGroupEntry> = bits(usage.group0)
+                            .map(|b| wgpu::BindGroupEntry {
+                                binding: b,
+                                resource: bufs[b as usize].as_entire_binding(),
+                            })
+                            .collect();
+                        dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                            label: Some("freshet pass"),
+                            layout,
+                            entries: &entries,
+                        })
                     })
-                    .collect();
-                dev.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("freshet step"),
-                    layout: &layouts.step,
-                    entries: &entries,
-                })
+                    .collect::<Vec<_>>()
             };
-            let groups = [group(0), group(1)];
+            let [g0, g1] = [group(0), group(1)];
+            let groups = g0.into_iter().zip(g1).map(|(a, b)| [a, b]).collect();
             Resident {
                 sizes,
                 params: params_buf,
@@ -514,13 +557,15 @@ pub struct Features {
 pub struct Kernel {
     pub pipeline: wgpu::ComputePipeline,
     pub width: u32,
+    /// Its layout slot in the binding plan.
+    slot: usize,
 }
 
 impl Kernel {
     /// Dispatches enough workgroups for `items` invocations, spread over two dimensions when
     /// one is not enough (the shaders index with `linear`).
-    pub fn dispatch(&self, pass: &mut wgpu::ComputePass, items: u32, max_dim: u32) {
-        pass.set_pipeline(&self.pipeline);
+    pub fn dispatch(&self, pass: &mut wgpu::ComputePass, b: Bind, items: u32, max_dim: u32) {
+        self.bind(pass, b);
         let groups = items.div_ceil(self.width).max(1);
         let (x, y) = if groups <= max_dim {
             (groups, 1)
@@ -530,9 +575,14 @@ impl Kernel {
         pass.dispatch_workgroups(x, y, 1);
     }
 
-    /// Dispatches exactly `groups` workgroups in x.
-    pub fn dispatch_groups(&self, pass: &mut wgpu::ComputePass, groups: u32) {
+    fn bind(&self, pass: &mut wgpu::ComputePass, b: Bind) {
         pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, &b.groups[self.slot][b.set], &[]);
+    }
+
+    /// Dispatches exactly `groups` workgroups in x.
+    pub fn dispatch_groups(&self, pass: &mut wgpu::ComputePass, b: Bind, groups: u32) {
+        self.bind(pass, b);
         pass.dispatch_workgroups(groups.max(1), 1, 1);
     }
 }
@@ -543,10 +593,11 @@ pub fn kernels(
     file: &str,
     wgsl: &str,
     entries: &[(&str, u32)],
-    layout: &wgpu::PipelineLayout,
+    layouts: &Layouts,
     constants: &[(&str, f64)],
 ) -> Result<Vec<Kernel>> {
     let src = assemble(wgsl);
+    let plan = super::bindings::plan();
     ctx.checked(file, || {
         let module = ctx
             .device
@@ -556,21 +607,25 @@ pub fn kernels(
             });
         entries
             .iter()
-            .map(|&(entry, width)| Kernel {
-                pipeline: ctx
-                    .device
-                    .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                        label: Some(entry),
-                        layout: Some(layout),
-                        module: &module,
-                        entry_point: Some(entry),
-                        compilation_options: wgpu::PipelineCompilationOptions {
-                            constants,
-                            zero_initialize_workgroup_memory: false,
+            .map(|&(entry, width)| {
+                let slot = plan.slot(file, entry);
+                Kernel {
+                    pipeline: ctx.device.create_compute_pipeline(
+                        &wgpu::ComputePipelineDescriptor {
+                            label: Some(entry),
+                            layout: Some(&layouts.pipelines[slot]),
+                            module: &module,
+                            entry_point: Some(entry),
+                            compilation_options: wgpu::PipelineCompilationOptions {
+                                constants,
+                                zero_initialize_workgroup_memory: false,
+                            },
+                            cache: None,
                         },
-                        cache: None,
-                    }),
-                width,
+                    ),
+                    width,
+                    slot,
+                }
             })
             .collect()
     })

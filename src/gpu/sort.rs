@@ -3,7 +3,7 @@
 //! order (cells in particle-id order, so runs are reproducible). The twin of
 //! `cpu::grid::NeighbourGrid::build` (and of the CPU's in-order removal).
 
-use super::resident::{kernels, Kernel, Layouts, Resident};
+use super::resident::{kernels, Bind, Kernel, Layouts, Resident};
 use super::GpuContext;
 use crate::error::Result;
 
@@ -15,7 +15,8 @@ pub struct SortPass {
     add_offsets: Kernel,
     scatter: Kernel,
     order_cells: Kernel,
-    reorder: Kernel,
+    reorder_motion: Kernel,
+    reorder_rest: Kernel,
     counts: Kernel,
 }
 
@@ -33,14 +34,15 @@ impl SortPass {
                 ("add_offsets", 64),
                 ("scatter", 64),
                 ("order_cells", 64),
-                ("reorder", 64),
+                ("reorder_motion", 64),
+                ("reorder_rest", 64),
                 ("counts", 1),
             ],
-            &layouts.main,
+            layouts,
             constants,
         )?
         .into_iter();
-        let mut next = || k.next().expect("nine sort kernels");
+        let mut next = || k.next().expect("ten sort kernels");
         Ok(SortPass {
             clear: next(),
             count: next(),
@@ -49,22 +51,32 @@ impl SortPass {
             add_offsets: next(),
             scatter: next(),
             order_cells: next(),
-            reorder: next(),
+            reorder_motion: next(),
+            reorder_rest: next(),
             counts: next(),
         })
     }
 
     /// Records the sort of at most `n` particles; the reorder writes the other buffer set.
-    pub fn record(&self, pass: &mut wgpu::ComputePass, res: &Resident, n: u32, max_dim: u32) {
+    pub fn record(
+        &self,
+        pass: &mut wgpu::ComputePass,
+        b: Bind,
+        res: &Resident,
+        n: u32,
+        max_dim: u32,
+    ) {
         let bins = res.sizes.max_cells + 2;
-        self.clear.dispatch(pass, bins, max_dim);
-        self.count.dispatch(pass, n, max_dim);
-        self.scan_blocks.dispatch_groups(pass, bins.div_ceil(256));
-        self.scan_totals.dispatch_groups(pass, 1);
-        self.add_offsets.dispatch(pass, bins, max_dim);
-        self.scatter.dispatch(pass, n, max_dim);
-        self.order_cells.dispatch(pass, bins, max_dim);
-        self.reorder.dispatch(pass, n, max_dim);
-        self.counts.dispatch_groups(pass, 1);
+        self.clear.dispatch(pass, b, bins, max_dim);
+        self.count.dispatch(pass, b, n, max_dim);
+        self.scan_blocks
+            .dispatch_groups(pass, b, bins.div_ceil(256));
+        self.scan_totals.dispatch_groups(pass, b, 1);
+        self.add_offsets.dispatch(pass, b, bins, max_dim);
+        self.scatter.dispatch(pass, b, n, max_dim);
+        self.order_cells.dispatch(pass, b, bins, max_dim);
+        self.reorder_motion.dispatch(pass, b, n, max_dim);
+        self.reorder_rest.dispatch(pass, b, n, max_dim);
+        self.counts.dispatch_groups(pass, b, 1);
     }
 }

@@ -1,12 +1,13 @@
 //! The statistics pass (`shaders/stats.wgsl`): per-workgroup records and one final record,
 //! plus the wet-speed histogram, reduced on the device (the twin of `CpuBackend::stats`).
 
-use super::resident::{kernels, Kernel, Layouts};
+use super::resident::{kernels, Bind, Kernel, Layouts};
 use super::GpuContext;
 use crate::error::Result;
 
 pub struct StatsPass {
     partial: Kernel,
+    histogram: Kernel,
     fold: Kernel,
 }
 
@@ -16,14 +17,19 @@ impl StatsPass {
             ctx,
             "stats.wgsl",
             include_str!("../../shaders/stats.wgsl"),
-            &[("stats_partial", 64), ("stats_final", 64)],
-            &layouts.main,
+            &[
+                ("stats_partial", 64),
+                ("stats_histogram", 64),
+                ("stats_final", 64),
+            ],
+            layouts,
             constants,
         )?
         .into_iter();
-        let mut next = || k.next().expect("two stats kernels");
+        let mut next = || k.next().expect("three stats kernels");
         Ok(StatsPass {
             partial: next(),
+            histogram: next(),
             fold: next(),
         })
     }
@@ -38,8 +44,9 @@ impl StatsPass {
         }
     }
 
-    pub fn record(&self, pass: &mut wgpu::ComputePass, n: u32, max_dim: u32) {
-        self.partial.dispatch(pass, n.max(1), max_dim);
-        self.fold.dispatch_groups(pass, 1);
+    pub fn record(&self, pass: &mut wgpu::ComputePass, b: Bind, n: u32, max_dim: u32) {
+        self.partial.dispatch(pass, b, n.max(1), max_dim);
+        self.histogram.dispatch(pass, b, n.max(1), max_dim);
+        self.fold.dispatch_groups(pass, b, 1);
     }
 }

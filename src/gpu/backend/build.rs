@@ -308,6 +308,7 @@ impl GpuBackend {
             fixed_dt: fixed_dt.unwrap_or(0.0),
             tables,
             notes,
+            choice: None,
             written: vec![0; inflows],
             taken: vec![0; inflows],
             emission: plan,

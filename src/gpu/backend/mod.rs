@@ -80,6 +80,8 @@ pub struct GpuBackend {
     emission: build::EmissionPlan,
     /// The reference's notes on the initial state it built (`Backend::notes`).
     notes: Vec<String>,
+    /// Why `auto` chose this adapter over better-ranked ones, if it did (shown in the name).
+    choice: Option<String>,
     /// Per queue: points written to its device ring and points the device has taken, both
     /// counted since the last upload. The host queue holds the `written − taken` untaken
     /// points and any drawn since; only those past `written` are uploaded.
@@ -133,6 +135,12 @@ impl GpuBackend {
         GpuBackend::with_context(ctx, scene)
     }
 
+    /// The backend, its name carrying `why` (what `auto` passed over to choose it).
+    pub fn with_note(mut self, why: String) -> GpuBackend {
+        self.choice = Some(why);
+        self
+    }
+
     /// Adapter name, backend and type.
     pub fn adapter(&self) -> String {
         self.ctx.describe()
@@ -161,7 +169,10 @@ impl GpuBackend {
 
 impl Backend for GpuBackend {
     fn name(&self) -> String {
-        format!("gpu ({})", self.ctx.describe())
+        match &self.choice {
+            Some(why) => format!("gpu ({}); {why}", self.ctx.describe()),
+            None => format!("gpu ({})", self.ctx.describe()),
+        }
     }
 
     fn notes(&self) -> Vec<String> {

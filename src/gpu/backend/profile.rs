@@ -18,8 +18,8 @@ impl GpuBackend {
                 Box::new(|pass: &mut wgpu::ComputePass| {
                     // Twice, so the state returns to its buffer set.
                     for k in [p, 1 - p] {
-                        pass.set_bind_group(0, &self.res.groups[k], &[]);
-                        self.passes.sort.record(pass, &self.res, n, MAX_DIM);
+                        let b = self.res.bind(k);
+                        self.passes.sort.record(pass, b, &self.res, n, MAX_DIM);
                     }
                 }),
             ),
@@ -27,24 +27,27 @@ impl GpuBackend {
                 "density",
                 1,
                 Box::new(|pass: &mut wgpu::ComputePass| {
-                    pass.set_bind_group(0, &self.res.groups[p], &[]);
-                    self.passes.density.record(pass, n, MAX_DIM);
+                    self.passes
+                        .density
+                        .record(pass, self.res.bind(p), n, MAX_DIM);
                 }),
             ),
             (
                 "forces",
                 1,
                 Box::new(|pass: &mut wgpu::ComputePass| {
-                    pass.set_bind_group(0, &self.res.groups[p], &[]);
-                    self.passes.forces.record(pass, n, MAX_DIM);
+                    self.passes
+                        .forces
+                        .record(pass, self.res.bind(p), n, MAX_DIM);
                 }),
             ),
             (
                 "integrate (kicks, drift)",
                 1,
                 Box::new(|pass: &mut wgpu::ComputePass| {
-                    pass.set_bind_group(0, &self.res.groups[p], &[]);
-                    self.passes.integrate.record_end(pass, n, MAX_DIM);
+                    self.passes
+                        .integrate
+                        .record_end(pass, self.res.bind(p), n, MAX_DIM);
                 }),
             ),
         ];

@@ -173,11 +173,13 @@ impl GpuBackend {
                 label: Some("probe"),
                 timestamp_writes: None,
             });
-            pass.set_bind_group(0, &self.res.groups[self.parity], &[]);
             pass.set_bind_group(1, &pb.group, &[]);
-            self.passes
-                .probe
-                .record(&mut pass, pts.len() as u32, MAX_DIM);
+            self.passes.probe.record(
+                &mut pass,
+                self.res.bind(self.parity),
+                pts.len() as u32,
+                MAX_DIM,
+            );
         }
         let out = self.finish_and_read(enc, &[(&pb.buf, 0, 16 * pts.len() as u64)])?;
         let v: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&out[0]);
@@ -197,8 +199,8 @@ impl GpuBackend {
                 label: Some("stats"),
                 timestamp_writes: None,
             });
-            pass.set_bind_group(0, &self.res.groups[self.parity], &[]);
-            self.passes.stats.record(&mut pass, n, MAX_DIM);
+            let b = self.res.bind(self.parity);
+            self.passes.stats.record(&mut pass, b, n, MAX_DIM);
         }
         let nq = STAT_QUANTITIES as u64;
         let out = self.finish_and_read(

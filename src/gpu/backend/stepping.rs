@@ -117,14 +117,12 @@ impl GpuBackend {
                 label: Some("upload"),
                 timestamp_writes: None,
             });
-            pass.set_bind_group(0, &self.res.groups[0], &[]);
             self.passes
                 .sort
-                .record(&mut pass, &self.res, n as u32, MAX_DIM);
-            pass.set_bind_group(0, &self.res.groups[1], &[]);
+                .record(&mut pass, self.res.bind(0), &self.res, n as u32, MAX_DIM);
             self.passes
                 .integrate
-                .record_end(&mut pass, n as u32, MAX_DIM);
+                .record_end(&mut pass, self.res.bind(1), n as u32, MAX_DIM);
         }
         let (c, _) = self.read_control(enc, 0)?;
         self.parity = 1;
@@ -257,17 +255,17 @@ impl GpuBackend {
         queued: u32,
     ) -> usize {
         let p = &self.passes;
-        pass.set_bind_group(0, &self.res.groups[parity], &[]);
-        p.integrate.record_begin(pass, n, MAX_DIM);
+        // The sort gathers set `parity` into the other set, which the rest of the step uses.
+        let (this, next) = (self.res.bind(parity), self.res.bind(1 - parity));
+        p.integrate.record_begin(pass, this, n, MAX_DIM);
         if !self.emitter.inflows.is_empty() {
-            p.emit.record(pass);
+            p.emit.record(pass, this);
         }
         let n = n + queued;
-        p.sort.record(pass, &self.res, n, MAX_DIM);
-        pass.set_bind_group(0, &self.res.groups[1 - parity], &[]);
-        p.density.record(pass, n, MAX_DIM);
-        p.forces.record(pass, n, MAX_DIM);
-        p.integrate.record_end(pass, n, MAX_DIM);
+        p.sort.record(pass, this, &self.res, n, MAX_DIM);
+        p.density.record(pass, next, n, MAX_DIM);
+        p.forces.record(pass, next, n, MAX_DIM);
+        p.integrate.record_end(pass, next, n, MAX_DIM);
         1 - parity
     }
 

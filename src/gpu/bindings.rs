@@ -1,0 +1,143 @@
+//! Which buffers each entry point binds, read from the WGSL with naga (no device needed).
+//!
+//! Every pass is compiled with the one binding table of `shaders/common.wgsl` (24 buffers), but
+//! a pipeline's layout holds only the bindings its entry point uses. That keeps every pipeline
+//! within WebGPU's default of 8 storage buffers per stage (GL adapters give 16, Metal and some
+//! mobile and integrated adapters less than Vulkan's hundreds), and it is what the device is
+//! asked for: [`BindingPlan::storage_per_stage`], not the adapter's maximum.
+
+use std::collections::BTreeMap;
+use std::sync::OnceLock;
+
+/// The bindings one entry point uses: bit b of `group0` is `@group(0) @binding(b)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub struct Usage {
+    pub group0: u32,
+    /// Bit b: `@group(1) @binding(b)` (the probe's points).
+    pub group1: u32,
+    /// Storage buffers among them (the rest are the uniform parameter block).
+    pub storage: u32,
+}
+
+/// The usage of every entry point of every pass, and the distinct layouts they need.
+#[derive(Debug)]
+pub struct BindingPlan {
+    /// (file, entry point) → index into `slots`.
+    by_entry: BTreeMap<(&'static str, String), usize>,
+    /// One bind-group layout per distinct usage.
+    pub slots: Vec<Usage>,
+    /// The largest storage-buffer count of any entry point, and which one it is.
+    pub storage_per_stage: u32,
+    pub widest: (&'static str, String),
+}
+
+impl BindingPlan {
+    /// The layout slot of `entry` in `file`; panics on a name the shaders lack (a programming
+    /// error the GPU tests catch at once).
+    pub fn slot(&self, file: &str, entry: &str) -> usize {
+        *self
+            .by_entry
+            .get(&(file_key(file), entry.to_string()))
+            .unwrap_or_else(|| panic!("{file} has no entry point {entry}"))
+    }
+}
+
+fn file_key(file: &str) -> &'static str {
+    super::shader_sources()
+        .into_iter()
+        .map(|(f, _)| f)
+        .find(|f| *f == file)
+        .unwrap_or_else(|| panic!("no pass file {file}"))
+}
+
+/// The plan, computed once per process from the shaders as compiled.
+pub fn plan() -> &'static BindingPlan {
+    static PLAN: OnceLock<BindingPlan> = OnceLock::new();
+    PLAN.get_or_init(|| {
+        let mut by_entry = BTreeMap::new();
+        let mut slots: Vec<Usage> = Vec::new();
+        let mut widest = ("", String::new());
+        let mut most = 0;
+        for (file, src) in super::shader_sources() {
+            for (entry, usage) in reflect(file, &src) {
+                if usage.storage > most {
+                    most = usage.storage;
+                    widest = (file, entry.clone());
+                }
+                let slot = slots.iter().position(|u| *u == usage).unwrap_or_else(|| {
+                    slots.push(usage);
+                    slots.len() - 1
+                });
+                by_entry.insert((file, entry), slot);
+            }
+        }
+        BindingPlan {
+            by_entry,
+            slots,
+            storage_per_stage: most,
+            widest,
+        }
+    })
+}
+
+/// Each entry point of one assembled pass and the bindings it uses.
+fn reflect(file: &str, src: &str) -> Vec<(String, Usage)> {
+    let module = naga::front::wgsl::parse_str(src)
+        .unwrap_or_else(|e| panic!("{file}: {}", e.emit_to_string(src)));
+    let info = naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::all(),
+    )
+    .validate(&module)
+    .unwrap_or_else(|e| panic!("{file}: {e:?}"));
+    module
+        .entry_points
+        .iter()
+        .enumerate()
+        .map(|(k, ep)| {
+            let uses = info.get_entry_point(k);
+            let mut u = Usage {
+                group0: 0,
+                group1: 0,
+                storage: 0,
+            };
+            for (handle, var) in module.global_variables.iter() {
+                let Some(b) = &var.binding else { continue };
+                if uses[handle].is_empty() {
+                    continue;
+                }
+                match b.group {
+                    0 => u.group0 |= 1 << b.binding,
+                    1 => u.group1 |= 1 << b.binding,
+                    g => panic!("{file}: bind group {g} is not in the layout"),
+                }
+                if matches!(var.space, naga::AddressSpace::Storage { .. }) {
+                    u.storage += 1;
+                }
+            }
+            (ep.name.clone(), u)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_entry_point_fits_webgpu_default_storage_limit() {
+        let p = plan();
+        assert!(
+            p.storage_per_stage <= wgpu::Limits::default().max_storage_buffers_per_shader_stage,
+            "{:?} binds {} storage buffers",
+            p.widest,
+            p.storage_per_stage
+        );
+        // The reflection sees real usage: the sort's scatter reads positions, the final
+        // statistics fold only its records.
+        let pv = 1 << 3;
+        assert_ne!(p.slots[p.slot("sort.wgsl", "scatter")].group0 & pv, 0);
+        assert_eq!(p.slots[p.slot("stats.wgsl", "stats_final")].storage, 1);
+        assert_ne!(p.slots[p.slot("probe.wgsl", "probe_points")].group1, 0);
+    }
+}
