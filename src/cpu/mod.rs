@@ -46,6 +46,11 @@ pub struct Sheet {
 }
 
 /// Static boundary particles (obstacles, NoData walls).
+/// Fraction of Δx that initial water keeps clear of boundary particles. A lattice particle at an
+/// arbitrary distance from an outline (down to 0.01 Δx on Merewether's houses) sits where a
+/// wall's density contribution is steepest, and seeds an instability of the rest state.
+const WALL_GAP: f64 = 0.5;
+
 pub struct Boundary {
     pub pos: Vec<DVec2>,
     pub volume: Vec<f64>,
@@ -168,6 +173,7 @@ impl CpuBackend {
         let cells = (extent / self.spacing).round().max(DVec2::ONE);
         let cell = extent / cells;
         let area = cell.x * cell.y;
+        let gap = WALL_GAP * cell.min_element();
         for wb in &scene.water {
             let (lo, hi) = wb.region.bbox();
             // Only the part of the region on the terrain holds water.
@@ -179,7 +185,8 @@ impl CpuBackend {
             for j in j0..j1 {
                 for i in i0..i1 {
                     let p = DVec2::new((i as f64 + 0.5) * cell.x, (j as f64 + 0.5) * cell.y);
-                    if !wb.region.contains(p) || self.emitter.blocked(p) {
+                    if !wb.region.contains(p) || self.emitter.blocked(p) || self.hugs_a_wall(p, gap)
+                    {
                         continue;
                     }
                     let bed = self.terrain.height_at(p);
@@ -197,6 +204,16 @@ impl CpuBackend {
                 }
             }
         }
+    }
+
+    /// Whether a boundary particle lies within `gap` of `p`.
+    fn hugs_a_wall(&self, p: DVec2, gap: f64) -> bool {
+        let Some(g) = &self.bnd.grid else {
+            return false;
+        };
+        let mut near = false;
+        g.for_each_near(p, |b| near |= p.distance(self.bnd.pos[b]) < gap);
+        near
     }
 
     fn volume(&self) -> f64 {
