@@ -405,15 +405,34 @@ fn search_rows(x: vec2<f32>) -> u32 {
 
 // Row k of the search around x (rows of an image that does not exist are empty).
 fn search_row(x: vec2<f32>, k: u32) -> Row {
+    return search_row_within(x, k, radius());
+}
+
+// Row k of the search for neighbours closer than `reach` (at most radius()): the row's columns
+// are clipped to the disc of that radius (and an image farther than it from its edge is
+// skipped), so a small h visits few cells. Only candidates at r ≥ reach are left out, and the
+// rest keep their order: sums over r < reach are those of the full 5 × 5 block, bit for bit.
+fn search_row_within(x: vec2<f32>, k: u32, reach: f32) -> Row {
     let e = k / ROWS;
-    let im = image(e, x, radius());
+    // Inflated past f32 rounding of r and of the cell arithmetic.
+    let rr = reach * (1.0 + 1e-5) + 1e-30;
+    let im = image(e, x, rr);
     if (im.x == 0.0) {
         return Row(x, vec2<f32>(1.0), vec2<f32>(0.0), vec2<u32>(0u), e);
     }
     let q = im.xy * x + im.zw;
     let c = cell_of(q);
-    let dy = i32(k % ROWS) - REACH;
-    return Row(q, im.xy, im.zw, row_span(c.x, c.y + dy), e);
+    let cy = c.y + i32(k % ROWS) - REACH;
+    let cell = ctl.cell;
+    // Distance from q to the row's band of y, then the half-width of the disc there.
+    let gap = max(max(f32(cy) * cell - q.y, q.y - f32(cy + 1) * cell), 0.0);
+    if (gap >= rr) {
+        return Row(q, im.xy, im.zw, vec2<u32>(0u), e);
+    }
+    let w = sqrt(rr * rr - gap * gap) * (1.0 + 1e-5);
+    let a = max(i32(floor((q.x - w) / cell)), c.x - REACH);
+    let b = min(i32(floor((q.x + w) / cell)), c.x + REACH);
+    return Row(q, im.xy, im.zw, cols_span(a, b, cy), e);
 }
 
 // (Σ_j m_j W(x − x_j, h_j), Σ_j m_j W |v_j|) over the sheet and its mirror images: depth × ρw
@@ -434,14 +453,14 @@ fn gather_mass(x: vec2<f32>) -> vec2<f32> {
     return s;
 }
 
-// The slots of grid row `cy` between columns cx − REACH and cx + REACH, as [start, end); empty
+// The slots of grid row `cy` between columns a and b (inclusive), as [start, end); empty
 // outside the grid.
-fn row_span(cx: i32, cy: i32) -> vec2<u32> {
+fn cols_span(a0: i32, b0: i32, cy: i32) -> vec2<u32> {
     if (cy < 0 || cy >= i32(ctl.ny)) {
         return vec2<u32>(0u, 0u);
     }
-    let a = max(cx - REACH, 0);
-    let b = min(cx + REACH, i32(ctl.nx) - 1);
+    let a = max(a0, 0);
+    let b = min(b0, i32(ctl.nx) - 1);
     if (a > b) {
         return vec2<u32>(0u, 0u);
     }

@@ -8,7 +8,7 @@ fn sums(x: vec2<f32>, h: f32) -> vec4<f32> {
     var s = vec4<f32>(0.0);
     let sup = support(h);
     for (var k = 0u; k < search_rows(x); k++) {
-        let row = search_row(x, k);
+        let row = search_row_within(x, k, h);
         for (var j = row.span.x; j < row.span.y; j++) {
             let r = distance(row.q, pv[j].xy);
             if (r < h) {
@@ -57,12 +57,32 @@ fn rho_of_h(x: vec2<f32>, h: f32) -> vec2<f32> {
     return vec2<f32>(rho, drho);
 }
 
+// The largest h of the workgroup, folded into ctl.hmax_bits by one atomic per workgroup (one
+// per particle on a single address serialises every core on it).
+var<workgroup> group_hmax: atomic<u32>;
+
 @compute @workgroup_size(64)
-fn density(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = linear(gid, nwg);
-    if (ctl.running == 0u || i >= ctl.n_sheet) {
-        return;
+fn density(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    if (lid == 0u) {
+        atomicStore(&group_hmax, 0u);
     }
+    workgroupBarrier();
+    let i = linear(gid, nwg);
+    if (ctl.running != 0u && i < ctl.n_sheet) {
+        atomicMax(&group_hmax, bitcast<u32>(solve(i)));
+    }
+    workgroupBarrier();
+    if (lid == 0u) {
+        atomicMax(&ctl.hmax_bits, atomicLoad(&group_hmax));
+    }
+}
+
+// ρ, h and Ω of sheet particle i, stored in mr; returns h.
+fn solve(i: u32) -> f32 {
     let x = pv[i].xy;
     let m = mr[i].x;
     // h = h0 (ρ0/ρ)^½ with ρ0 = m/A, A the rest area kept in ax.w (Particles::area).
@@ -105,5 +125,5 @@ fn density(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     mr[i].y = rd.x;
     mr[i].z = h;
     mr[i].w = omega;
-    atomicMax(&ctl.hmax_bits, bitcast<u32>(h));
+    return h;
 }

@@ -38,8 +38,11 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     var a = vec2<f32>(0.0, 0.0);
     // Across a closed edge the pair term is computed for particle i reflected (row.q, row.s vi)
     // and reflected back (row.s ·).
+    // A pair interacts within max(h_i, h_j), so within this step's largest h (the density pass
+    // has just reduced it): the search is clipped to that disc.
+    let reach = bitcast<f32>(atomicLoad(&ctl.hmax_bits));
     for (var k = 0u; k < search_rows(pi); k++) {
-        let row = search_row(pi, k);
+        let row = search_row_within(pi, k, reach);
         let vq = row.s * vi;
         var b = vec2<f32>(0.0, 0.0);
         for (var j = row.span.x; j < row.span.y; j++) {
