@@ -22,6 +22,7 @@ override ZONES: bool = false;    // friction zones exist
 override AIRBORNE: bool = false; // some water may be falling
 override NODATA: bool = false;   // the terrain has NoData cells
 override EDGES: bool = true;     // some domain edge is closed (mirror images)
+override COUNT: bool = false;    // count neighbour candidates into ctl.census (freshet bench)
 
 struct Params {
     // SimParams (src/model/params.rs), field for field (tests/layout.rs pins the offsets). Its
@@ -134,10 +135,10 @@ struct Control {
     t_base: f32,
     elapsed: f32,
     next_id: u32,
-    pad3: u32,
-    pad0: u32,
-    pad1: u32,
-    pad2: u32,
+    // Neighbour census (summed over particles) of a pass run with COUNT (freshet bench):
+    // density evaluations of ρ(h), candidates visited and accepted over those evaluations,
+    // forces candidates visited and accepted; three words spare.
+    census: array<atomic<u32>, 8>,
 }
 
 @group(0) @binding(0) var<uniform> prm: Params;
@@ -374,6 +375,14 @@ const REACH: i32 = 2;
 
 fn radius() -> f32 {
     return ctl.cell * f32(REACH);
+}
+
+// The grid cell index of a sheet particle's position, as the sort bins it.
+fn cell_index(p: vec2<f32>) -> u32 {
+    let c = cell_of(p);
+    let i = u32(clamp(c.x, 0, i32(ctl.nx) - 1));
+    let j = u32(clamp(c.y, 0, i32(ctl.ny) - 1));
+    return j * ctl.nx + i;
 }
 
 // Grid cell of a point (unclamped; neighbour loops clip to the grid).

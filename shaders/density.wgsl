@@ -3,16 +3,27 @@
 // boundary particles as in the CPU backend (ρ = Σ m W / (1 − Σ V W) for swe, + ρ0 Σ V W for gas);
 // h fixed, from eq 10, or solved with ρ by Newton's method. Falling water is skipped here.
 
+// The census of one particle's solve (COUNT only): evaluations of ρ(h), candidates.
+var<private> evaluations: u32;
+var<private> visited: u32;
+var<private> accepted: u32;
+
 // (Σ m_j W, Σ m_j ∂W/∂h, Σ V_k W, Σ V_k ∂W/∂h) at x for support h.
 fn sums(x: vec2<f32>, h: f32) -> vec4<f32> {
     var s = vec4<f32>(0.0);
     let sup = support(h);
     for (var k = 0u; k < search_rows(x); k++) {
         let row = search_row_within(x, k, h);
+        if (COUNT) {
+            visited += row.span.y - row.span.x;
+        }
         for (var j = row.span.x; j < row.span.y; j++) {
             let r = distance(row.q, pv[j].xy);
             if (r < h) {
                 s += vec4<f32>(mr[j].x * w_dwdh(r, sup), 0.0, 0.0);
+                if (COUNT) {
+                    accepted += 1u;
+                }
             }
         }
     }
@@ -41,6 +52,9 @@ fn boundary_sums(x: vec2<f32>, h: f32) -> vec2<f32> {
 
 // ρ(h) and ∂ρ/∂h, boundaries included.
 fn rho_of_h(x: vec2<f32>, h: f32) -> vec2<f32> {
+    if (COUNT) {
+        evaluations += 1u;
+    }
     let s = sums(x, h);
     if (!BOUNDARY) {
         return s.xy;
@@ -73,7 +87,15 @@ fn density(
     workgroupBarrier();
     let i = linear(gid, nwg);
     if (ctl.running != 0u && i < ctl.n_sheet) {
-        atomicMax(&group_hmax, bitcast<u32>(solve(i)));
+        let h = bitcast<u32>(solve(i));
+        atomicMax(&group_hmax, h);
+        // The cell's largest h bounds its particles' supports for the forces pass.
+        atomicMax(&cells[cell_index(pv[i].xy)], h);
+        if (COUNT) {
+            atomicAdd(&ctl.census[0], evaluations);
+            atomicAdd(&ctl.census[1], visited);
+            atomicAdd(&ctl.census[2], accepted);
+        }
     }
     workgroupBarrier();
     if (lid == 0u) {

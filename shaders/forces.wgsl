@@ -12,6 +12,10 @@ fn wave_speed(rho: f32) -> f32 {
     return sqrt(prm.gravity * max(rho / prm.water_density, 0.0));
 }
 
+// The census of one particle's pair loop (COUNT only).
+var<private> visited: u32;
+var<private> accepted: u32;
+
 @compute @workgroup_size(64)
 fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = linear(gid, nwg);
@@ -38,13 +42,16 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     var a = vec2<f32>(0.0, 0.0);
     // Across a closed edge the pair term is computed for particle i reflected (row.q, row.s vi)
     // and reflected back (row.s ·).
-    // A pair interacts within max(h_i, h_j), so within this step's largest h (the density pass
-    // has just reduced it): the search is clipped to that disc.
+    // A pair interacts within max(h_i, h_j): within this step's largest h (the density pass
+    // has just reduced it), and, row by row, within the largest h of the row's cells.
     let reach = bitcast<f32>(atomicLoad(&ctl.hmax_bits));
     for (var k = 0u; k < search_rows(pi); k++) {
-        let row = search_row_within(pi, k, reach);
+        let row = pair_row(pi, hi, k, reach);
         let vq = row.s * vi;
         var b = vec2<f32>(0.0, 0.0);
+        if (COUNT) {
+            visited += row.span.y - row.span.x;
+        }
         for (var j = row.span.x; j < row.span.y; j++) {
             if (row.image == 0u && j == i) {
                 continue;
@@ -56,6 +63,9 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
             let hj = mrj.z;
             if (r >= max(hi, hj) || r <= 0.0) {
                 continue;
+            }
+            if (COUNT) {
+                accepted += 1u;
             }
             let mj = mrj.x;
             let rj = mrj.y;
@@ -92,6 +102,48 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
         }
         a += row.s * b;
     }
+    ax[i] = vec4<f32>(a, ax[i].zw);
+    if (COUNT) {
+        atomicAdd(&ctl.census[3], visited);
+        atomicAdd(&ctl.census[4], accepted);
+    }
+}
+
+// Row k of the pair search around x for a particle of support hi: the row clipped to the disc
+// of `reach`, then to the disc of max(hi, the largest h among the row's cells). Only pairs at
+// r ≥ max(h_i, h_j) are left out, so the sum is the full search's, bit for bit.
+fn pair_row(x: vec2<f32>, hi: f32, k: u32, reach: f32) -> Row {
+    let row = search_row_within(x, k, reach);
+    if (row.span.x >= row.span.y) {
+        return row;
+    }
+    let c = cell_of(row.q);
+    let cy = c.y + i32(k % ROWS) - REACH;
+    var hmax = hi;
+    for (var cx = max(c.x - REACH, 0); cx <= min(c.x + REACH, i32(ctl.nx) - 1); cx++) {
+        hmax = max(hmax, bitcast<f32>(atomicLoad(&cells[u32(cy) * ctl.nx + u32(cx)])));
+    }
+    return search_row_within(x, k, min(hmax, reach));
+}
+
+// Boundary particles and the bed slope, after the pair sums (the same order of additions as
+// one loop: pairs, walls, slope), in an entry point of their own so that neither binds more
+// than 8 storage buffers.
+@compute @workgroup_size(64)
+fn forces_walls(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear(gid, nwg);
+    if (ctl.running == 0u || i >= ctl.n_sheet) {
+        return;
+    }
+    let pi = pv[i].xy;
+    let vi = pv[i].zw;
+    let ri = mr[i].y;
+    let hi = mr[i].z;
+    let oi = mr[i].w;
+    let g = prm.gravity;
+    let rw = prm.water_density;
+    let ci = wave_speed(ri);
+    var a = ax[i].xy;
     if (BOUNDARY) {
         for (var dy = -1; dy <= 1; dy++) {
             let span = bnd_span(pi, dy);
@@ -121,7 +173,7 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
         }
     }
     if (BED == 0u || PRESSURE == 1u) {
-        a -= g * bed_i.yz;
+        a -= g * bed_sample(pi).yz;
     }
     ax[i] = vec4<f32>(a, ax[i].zw);
 }

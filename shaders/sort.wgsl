@@ -6,7 +6,8 @@
 //   slot, gathers into the other buffer set).
 // Two extra bins follow the grid cells: falling water (ncells) and removed particles
 // (ncells + 1), so the sort also compacts. Afterwards cell c holds slots
-// [cell_start[c], cell_start[c + 1]), in particle-id order.
+// [cell_start[c], cell_start[c + 1]), in particle-id order, and cells[c] is 0, ready for the
+// density pass's largest h per cell.
 
 const BLOCK: u32 = 256u;
 var<workgroup> scratch: array<u32, 256>;
@@ -23,10 +24,7 @@ fn key_of(slot: u32) -> u32 {
     if (AIRBORNE && is_air(z)) {
         return ctl.ncells;
     }
-    let c = cell_of(pv[slot].xy);
-    let i = u32(clamp(c.x, 0, i32(ctl.nx) - 1));
-    let j = u32(clamp(c.y, 0, i32(ctl.ny) - 1));
-    return j * ctl.nx + i;
+    return cell_index(pv[slot].xy);
 }
 
 @compute @workgroup_size(64)
@@ -137,6 +135,9 @@ fn order_cells(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
     if (ctl.running == 0u || c >= ctl.ncells) {
         return;
     }
+    // The cell's count is spent (the scan and scatter are done): its word now collects the
+    // cell's largest h in the density pass (`cell_hmax`).
+    atomicStore(&cells[c], 0u);
     let s = cell_start[c];
     let e = cell_start[c + 1u];
     for (var a = s + 1u; a < e; a++) {

@@ -91,6 +91,12 @@ pub enum Command {
         /// Also write the JSON report to this file.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Bench a scene instead: each backend runs it from the start to `--until`.
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Simulated time the scene bench runs to [default: the scene's end].
+        #[arg(long, requires = "scene")]
+        until: Option<f64>,
     },
     /// Stiff and extreme cases (real-terrain lakes, a stiff gas law, thin films, jets, corners,
     /// NoData), each with a pass criterion, on each backend; writes stress.md and stress.csv.

@@ -26,7 +26,28 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             steps,
             json,
             out,
-        }) => crate::bench::cmd_bench(&backend, &particles, steps, json, out.as_deref()),
+            scene,
+            until,
+        }) => match scene {
+            Some(path) => {
+                let args = crate::cli::SceneArgs {
+                    set: vec![],
+                    seed: None,
+                };
+                let s = load_scene(Some(&path), &args)?;
+                let until = until.unwrap_or(s.spec.time.end);
+                let label = path.display().to_string();
+                crate::bench::scene_bench::cmd_scene_bench(
+                    &backend,
+                    &s,
+                    &label,
+                    until,
+                    json,
+                    out.as_deref(),
+                )
+            }
+            None => crate::bench::cmd_bench(&backend, &particles, steps, json, out.as_deref()),
+        },
         Some(Command::Stress { backend, out, case }) => {
             crate::stress::cmd_stress(&backend, &out, case.as_deref())
         }

@@ -20,6 +20,9 @@ enum Expect {
     Flow,
     /// The scene must be refused before it steps, naming the stable dt.
     RefusedFixedDt,
+    /// The GPU backend must refuse the scene before it places a particle, naming the most
+    /// particles the adapter holds (the CPU backend has no such limit: not run there).
+    RefusedOverDeviceLimit,
 }
 
 struct Case {
@@ -28,6 +31,8 @@ struct Case {
     /// Scene text (TOML): its `time.end` is how long the case runs.
     scene: String,
     expect: Expect,
+    /// Files the scene reads (name, contents), written beside it in the output directory.
+    files: Vec<(&'static str, String)>,
 }
 
 /// A flow case: judged by the speed bound and the energy.
@@ -37,7 +42,23 @@ fn flow(name: &'static str, what: &'static str, scene: &str) -> Case {
         what,
         scene: scene.into(),
         expect: Expect::Flow,
+        files: Vec::new(),
     }
+}
+
+/// A 100 m × 20 m ESRI ASCII DEM at 1 m: a plateau 50 m high for x < 40 m, a one-cell cliff,
+/// and flat ground at 0 m beyond.
+fn cliff_dem() -> String {
+    let (nx, ny) = (100, 20);
+    let mut t = format!(
+        "ncols {nx}\nnrows {ny}\nxllcorner 0\nyllcorner 0\ncellsize 1\nNODATA_value -9999\n"
+    );
+    for _ in 0..ny {
+        let row: Vec<&str> = (0..nx).map(|i| if i < 40 { "50" } else { "0" }).collect();
+        t.push_str(&row.join(" "));
+        t.push('\n');
+    }
+    t
 }
 
 /// One case on one backend.
@@ -74,6 +95,7 @@ fn cases() -> Vec<Case> {
             max: 1e-2,
             p99: 1e-3,
         },
+        files: Vec::new(),
     };
     vec![
         lake(
@@ -103,6 +125,7 @@ fn cases() -> Vec<Case> {
                     [[water]]\nregion = { rect = [0.0, 0.0, 1.0, 1.0] }\ndepth = 0.5\n"
                 .into(),
             expect: Expect::RefusedFixedDt,
+            files: Vec::new(),
         },
         flow(
             "stiff_gas_substepped",
@@ -148,6 +171,35 @@ fn cases() -> Vec<Case> {
                     [time]\nend = 120.0\noutput_every = 10.0\n\
                     [[water]]\nregion = { rect = [680000.0, 247000.0, 682000.0, 249000.0] }\ndepth = 20.0\n",
         ),
+        Case {
+            name: "waterfall",
+            what: "water 1 m deep running off a 50 m cliff one DEM cell wide",
+            scene: "[terrain]\nkind = \"file\"\npath = \"cliff.asc\"\n[particles]\nspacing = 1.0\n\
+                    [time]\nend = 10.0\noutput_every = 1.0\n\
+                    [[water]]\nregion = { rect = [0.0, 0.0, 30.0, 20.0] }\ndepth = 1.0\n"
+                .into(),
+            expect: Expect::Flow,
+            files: vec![("cliff.asc", cliff_dem())],
+        },
+        flow(
+            "pit",
+            "the paper's Fig. 3: a pit 1 m deep that collects the water around it",
+            "[terrain]\nkind = \"flat\"\nsize = [10.0, 10.0]\ncell = 0.1\n\
+                    bumps = [{ center = [5.0, 5.0], radius = 1.5, height = -1.0 }]\n\
+                    [particles]\nspacing = 0.1\n[time]\nend = 10.0\noutput_every = 1.0\n\
+                    [[water]]\nregion = { rect = [0.0, 0.0, 10.0, 10.0] }\ndepth = 0.05\n",
+        ),
+        Case {
+            name: "beyond_gpu_limit",
+            what: "a billion particles: more than any adapter's storage buffers hold",
+            scene: "[terrain]\nkind = \"flat\"\nsize = [10000.0, 10000.0]\ncell = 10.0\n\
+                    [particles]\nspacing = 0.3\nmax_particles = 2000000000\n\
+                    [time]\nend = 1.0\noutput_every = 1.0\nfields = []\n\
+                    [[water]]\nregion = { rect = [0.0, 0.0, 10000.0, 10000.0] }\ndepth = 0.1\n"
+                .into(),
+            expect: Expect::RefusedOverDeviceLimit,
+            files: Vec::new(),
+        },
         flow(
             "nodata_release",
             "water released over Merewether's NoData-bordered terrain (4 m spacing)",
@@ -235,6 +287,17 @@ fn run_case(case: &Case, choice: BackendChoice, out: &Path) -> Outcome {
         note: String::new(),
     };
     let start = Instant::now();
+    if matches!(case.expect, Expect::RefusedOverDeviceLimit) && choice == BackendChoice::Cpu {
+        o.pass = true;
+        o.note = "not run: the CPU backend has no device limit".into();
+        return o;
+    }
+    for (name, contents) in &case.files {
+        if let Err(e) = crate::report::write_atomic(&out.join(name), contents.as_bytes()) {
+            o.note = format!("cannot write {name}: {e}");
+            return o;
+        }
+    }
     let text = format!("name = \"{}\"\n{}", case.name, case.scene);
     let file = format!("{}.toml", case.name);
     let scene = match Scene::from_text(&text, &file, case.name, out, &[]) {
@@ -249,9 +312,20 @@ fn run_case(case: &Case, choice: BackendChoice, out: &Path) -> Outcome {
             return o;
         }
     };
-    let mut b = match make_backend(&scene, choice) {
-        Ok(b) => b,
-        Err(e) => {
+    let mut b = match (make_backend(&scene, choice), case.expect) {
+        (Err(e), Expect::RefusedOverDeviceLimit) => {
+            let msg = e.to_string();
+            o.pass = matches!(e, Error::BadInput(_)) && msg.contains("holds at most");
+            o.note = format!("refused: {msg}");
+            o.wall_s = start.elapsed().as_secs_f64();
+            return o;
+        }
+        (Ok(_), Expect::RefusedOverDeviceLimit) => {
+            o.note = "a backend was built for more particles than the device holds".into();
+            return o;
+        }
+        (Ok(b), _) => b,
+        (Err(e), _) => {
             o.note = format!("no backend: {e}");
             return o;
         }
@@ -317,7 +391,7 @@ fn run_case(case: &Case, choice: BackendChoice, out: &Path) -> Outcome {
                         why.push(format!("energy +{:.1e} > 1 %", o.energy_growth));
                     }
                 }
-                Expect::RefusedFixedDt => unreachable!(),
+                Expect::RefusedFixedDt | Expect::RefusedOverDeviceLimit => unreachable!(),
             }
             o.pass = why.is_empty();
             o.note = why.join("; ");

@@ -193,8 +193,7 @@ fn batch_header() -> Vec<Field> {
 }
 
 /// `Control` ↔ `Control`: `BatchHeader` flattened in front. WGSL `atomic<u32>` members are
-/// plain `u32` to the host. Padding: Rust `pad: [u32; 4]` is WGSL `pad3, pad0, pad1, pad2`, in
-/// that order (rounds the block to 16 bytes).
+/// plain `u32` to the host; the census array ends the block on a 16-byte boundary.
 fn control() -> Vec<Field> {
     table!(Control {
         batch => batch_header(),
@@ -222,7 +221,7 @@ fn control() -> Vec<Field> {
         t_base => "t_base",
         elapsed => "elapsed",
         next_id => "next_id",
-        pad => ["pad3", "pad0", "pad1", "pad2"],
+        census => "census",
     })
 }
 

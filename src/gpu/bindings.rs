@@ -139,5 +139,11 @@ mod tests {
         assert_ne!(p.slots[p.slot("sort.wgsl", "scatter")].group0 & pv, 0);
         assert_eq!(p.slots[p.slot("stats.wgsl", "stats_final")].storage, 1);
         assert_ne!(p.slots[p.slot("probe.wgsl", "probe_points")].group1, 0);
+        // `Sizes::buffers` is in binding order: one entry per group-0 binding.
+        let highest = p.slots.iter().map(|u| 32 - u.group0.leading_zeros()).max();
+        assert_eq!(
+            Some(crate::gpu::resident::per_particle_bytes().len() as u32),
+            highest
+        );
     }
 }

@@ -171,7 +171,8 @@ impl GpuContext {
             .map_err(|why| Error::bad(format!("{why} (adapter {name})")))?;
         let desc = wgpu::DeviceDescriptor {
             label: Some("freshet"),
-            required_features: wgpu::Features::empty(),
+            // Timestamps only where the adapter has them (`freshet bench`'s device times).
+            required_features: adapter.features() & wgpu::Features::TIMESTAMP_QUERY,
             required_limits: required,
             ..Default::default()
         };

@@ -7,7 +7,10 @@ use super::GpuContext;
 use crate::error::Result;
 
 pub struct ForcesPass {
-    forces: Kernel,
+    /// Pair sums (and the sheet depth under falling water).
+    pairs: Kernel,
+    /// Boundary particles and the bed slope, added to the pair sums.
+    walls: Kernel,
 }
 
 impl ForcesPass {
@@ -16,16 +19,19 @@ impl ForcesPass {
             ctx,
             "forces.wgsl",
             include_str!("../../shaders/forces.wgsl"),
-            &[("forces", 64)],
+            &[("forces", 64), ("forces_walls", 64)],
             layouts,
             constants,
         )?;
+        let walls = k.remove(1);
         Ok(ForcesPass {
-            forces: k.remove(0),
+            pairs: k.remove(0),
+            walls,
         })
     }
 
     pub fn record(&self, pass: &mut wgpu::ComputePass, b: Bind, n: u32, max_dim: u32) {
-        self.forces.dispatch(pass, b, n, max_dim);
+        self.pairs.dispatch(pass, b, n, max_dim);
+        self.walls.dispatch(pass, b, n, max_dim);
     }
 }

@@ -22,7 +22,7 @@ pub mod resident;
 pub mod sort;
 pub mod stats;
 
-pub use backend::GpuBackend;
+pub use backend::{Census, GpuBackend, PassTime};
 pub use context::GpuContext;
 
 /// Every pass's WGSL as compiled (shared header included), by file name, for validation

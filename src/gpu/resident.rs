@@ -99,8 +99,13 @@ pub struct Control {
     pub t_base: f32,
     pub elapsed: f32,
     pub next_id: u32,
-    pub pad: [u32; 4],
+    /// Neighbour census of a counting pass (`freshet bench`): density evaluations, density
+    /// candidates visited and accepted, forces candidates visited and accepted.
+    pub census: [u32; 8],
 }
+
+/// Byte offset of [`Control::census`].
+pub const CENSUS_OFFSET: u64 = std::mem::offset_of!(Control, census) as u64;
 
 /// One resident buffer: its size, and its bytes per particle slot (0 if it does not grow with
 /// the particles).
@@ -136,6 +141,22 @@ pub const HIST_BINS: u32 = 4096;
 pub const HIST_LO: f64 = -20.0;
 pub const HIST_PER_OCTAVE: f64 = 128.0;
 
+/// Bytes per particle slot of the buffer at each `@group(0)` binding (0 for buffers sized by
+/// cells or tables); `Sizes::buffers` lists the buffers in binding order.
+pub fn per_particle_bytes() -> Vec<u64> {
+    let one = Sizes {
+        capacity: 1,
+        max_cells: 1,
+        batch: 1,
+        terrain_cells: 1,
+        boundary: 1,
+        boundary_cells: 1,
+        geo: 1,
+        emit_words: 1,
+    };
+    one.buffers().iter().map(|b| b.per_particle).collect()
+}
+
 impl Sizes {
     /// Partial statistics records (one per workgroup of a full dispatch) plus the final one.
     pub fn stat_records(&self) -> u32 {
@@ -148,7 +169,8 @@ impl Sizes {
         records + 1
     }
 
-    /// Every buffer, for the limits check and the memory figure.
+    /// Every buffer, in binding order (`@group(0) @binding(k)` is the k-th), for the limits
+    /// check, the memory figure and the bench's traffic model.
     pub fn buffers(&self) -> Vec<BufferSize> {
         let cap = self.capacity.max(1) as u64;
         let bins = self.max_cells as u64 + 2;

@@ -214,6 +214,20 @@ fn max_cells(prm: &SimParams) -> Result<u32> {
 
 impl GpuBackend {
     pub fn with_context(ctx: GpuContext, scene: &Scene) -> Result<GpuBackend> {
+        // A scene larger than the device's storage buffers hold is refused before the
+        // reference places a particle (placing a billion would exhaust the host first).
+        let max_binding = ctx
+            .limits
+            .max_storage_buffer_binding_size
+            .min(ctx.limits.max_buffer_size);
+        let most = max_binding / 16;
+        let needed = scene.estimated_particles() as f64 + scene.inflow_particles();
+        if needed > most as f64 {
+            return Err(Error::bad(format!(
+                "the scene needs about {needed:.0} particles; this adapter holds at most {most} ({max_binding} bytes per storage buffer, max_storage_buffer_binding_size, at 16 bytes per particle) (adapter {})",
+                ctx.describe()
+            )));
+        }
         // The reference places the water and balances its masses, so both backends start from
         // one initial state; from here on the GPU backend owns its state.
         let host = CpuBackend::new(scene)?;
@@ -309,6 +323,7 @@ impl GpuBackend {
             tables,
             notes,
             choice: None,
+            constants: c,
             written: vec![0; inflows],
             taken: vec![0; inflows],
             emission: plan,

@@ -18,6 +18,7 @@
 
 mod build;
 mod profile;
+pub use profile::{Census, PassTime};
 mod readback;
 mod stepping;
 
@@ -28,8 +29,8 @@ use super::forces::ForcesPass;
 use super::integrate::IntegratePass;
 use super::probe::ProbePass;
 use super::resident::{
-    BatchHeader, Control, Layouts, Resident, StepParams, HIST_BINS, HIST_LO, HIST_PER_OCTAVE,
-    MAX_DIM, N_ITEMS_OFFSET, STAT_QUANTITIES, STORAGE, T_BASE_OFFSET,
+    BatchHeader, Control, Layouts, Resident, StepParams, CENSUS_OFFSET, HIST_BINS, HIST_LO,
+    HIST_PER_OCTAVE, MAX_DIM, N_ITEMS_OFFSET, STAT_QUANTITIES, STORAGE, T_BASE_OFFSET,
 };
 use super::sort::SortPass;
 use super::stats::StatsPass;
@@ -82,6 +83,8 @@ pub struct GpuBackend {
     notes: Vec<String>,
     /// Why `auto` chose this adapter over better-ranked ones, if it did (shown in the name).
     choice: Option<String>,
+    /// The scene's feature constants, kept to build the bench's counting passes.
+    constants: Vec<(&'static str, f64)>,
     /// Per queue: points written to its device ring and points the device has taken, both
     /// counted since the last upload. The host queue holds the `written − taken` untaken
     /// points and any drawn since; only those past `written` are uploaded.

@@ -1,16 +1,64 @@
-//! `freshet bench`'s per-pass timing: each pass group repeated alone between device syncs.
+//! `freshet bench`'s look inside a step: each pass group repeated alone between device syncs
+//! (wall clock, and the device's own timestamps where the adapter has them), and a neighbour
+//! census from counting variants of the density and forces pipelines (`COUNT`).
 
 use super::*;
 
+/// One pass group's time per step.
+#[derive(Debug, Clone)]
+pub struct PassTime {
+    pub name: &'static str,
+    /// Wall clock around the repeated group, device sync included.
+    pub wall_ms: f64,
+    /// Between the compute pass's begin and end timestamps (None without TIMESTAMP_QUERY).
+    pub device_ms: Option<f64>,
+}
+
+/// Neighbour candidates of one density and one forces pass on the current state, per sheet
+/// particle: what the grid search visits and what passes the support test.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Census {
+    pub particles: u32,
+    /// Evaluations of ρ(h) per particle (the Newton solve's).
+    pub density_evaluations: f64,
+    /// Candidates visited and accepted per evaluation.
+    pub density_visited: f64,
+    pub density_accepted: f64,
+    /// Candidates visited and accepted by the pair loop, per particle.
+    pub forces_visited: f64,
+    pub forces_accepted: f64,
+}
+
+type Rec<'a> = Box<dyn Fn(&mut wgpu::ComputePass) + 'a>;
+
 impl GpuBackend {
-    /// Wall-clock milliseconds per step of each pass group, each repeated `reps` times alone
-    /// (with a device sync around each group). The state is left as it was.
-    pub fn profile(&mut self, reps: u32) -> Result<Vec<(&'static str, f64)>> {
+    /// Milliseconds per step of each pass group, each repeated `reps` times alone (with a
+    /// device sync around each group). The state is left as it was.
+    pub fn profile(&mut self, reps: u32) -> Result<Vec<PassTime>> {
         let n = self.n_alive;
         self.start_batch(0.0, 0);
         let p = self.parity;
+        let timed = self
+            .ctx
+            .device
+            .features()
+            .contains(wgpu::Features::TIMESTAMP_QUERY);
+        let stamps = timed.then(|| {
+            let set = self.ctx.device.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("profile"),
+                ty: wgpu::QueryType::Timestamp,
+                count: 2,
+            });
+            let resolved = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("profile timestamps"),
+                size: 16,
+                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            (set, resolved)
+        });
+        let period_ns = self.ctx.queue.get_timestamp_period() as f64;
         let mut out = Vec::new();
-        type Rec<'a> = Box<dyn Fn(&mut wgpu::ComputePass) + 'a>;
         let groups: Vec<(&'static str, u32, Rec)> = vec![
             (
                 "sort + reorder",
@@ -53,22 +101,42 @@ impl GpuBackend {
         ];
         for (name, per, rec) in &groups {
             // Warm up, then time.
-            for timed in [false, true] {
+            for timing in [false, true] {
                 let t0 = std::time::Instant::now();
                 let mut enc = self.encoder();
                 {
+                    let writes = stamps.as_ref().filter(|_| timing).map(|(set, _)| {
+                        wgpu::ComputePassTimestampWrites {
+                            query_set: set,
+                            beginning_of_pass_write_index: Some(0),
+                            end_of_pass_write_index: Some(1),
+                        }
+                    });
                     let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                         label: Some(name),
-                        timestamp_writes: None,
+                        timestamp_writes: writes,
                     });
-                    for _ in 0..(if timed { reps } else { 1 }) {
+                    for _ in 0..(if timing { reps } else { 1 }) {
                         rec(&mut pass);
                     }
                 }
-                self.finish_and_read(enc, &[(&self.res.ctl, 0, 16)])?;
-                if timed {
-                    let ms = t0.elapsed().as_secs_f64() * 1e3 / (reps * per) as f64;
-                    out.push((*name, ms * *per as f64));
+                let mut copies = vec![(&self.res.ctl, 0, 16)];
+                if let (true, Some((set, resolved))) = (timing, &stamps) {
+                    enc.resolve_query_set(set, 0..2, resolved, 0);
+                    copies.push((resolved, 0, 16));
+                }
+                let read = self.finish_and_read(enc, &copies)?;
+                if timing {
+                    let wall_ms = t0.elapsed().as_secs_f64() * 1e3 / (reps * per) as f64;
+                    let device_ms = read.get(1).map(|b| {
+                        let t: Vec<u64> = bytemuck::pod_collect_to_vec(b);
+                        t[1].saturating_sub(t[0]) as f64 * period_ns * 1e-6 / reps as f64
+                    });
+                    out.push(PassTime {
+                        name,
+                        wall_ms: wall_ms * *per as f64,
+                        device_ms,
+                    });
                 }
             }
         }
@@ -77,5 +145,34 @@ impl GpuBackend {
             .queue
             .write_buffer(&self.res.ctl, 8, &0u32.to_le_bytes());
         Ok(out)
+    }
+
+    /// Takes one step with counting variants of the density and forces passes (the same sums)
+    /// and reads their census: the neighbour work of a real step, Newton iterations included.
+    pub fn census(&mut self) -> Result<Census> {
+        let mut constants = self.constants.clone();
+        constants.push(("COUNT", 1.0));
+        let density = DensityPass::new(&self.ctx, &self.layouts, &constants)?;
+        let forces = ForcesPass::new(&self.ctx, &self.layouts, &constants)?;
+        let density = std::mem::replace(&mut self.passes.density, density);
+        let forces = std::mem::replace(&mut self.passes.forces, forces);
+        self.ctx
+            .queue
+            .write_buffer(&self.res.ctl, CENSUS_OFFSET, &[0u8; 32]);
+        let stepped = self.advance(f64::MAX, 1);
+        self.passes.density = density;
+        self.passes.forces = forces;
+        stepped.map_err(|e| Error::run(format!("census step: {e}")))?;
+        let read = self.finish_and_read(self.encoder(), &[(&self.res.ctl, CENSUS_OFFSET, 32)])?;
+        let w: Vec<u32> = bytemuck::pod_collect_to_vec(&read[0]);
+        let (sheet, evals) = (self.n_sheet.max(1) as f64, (w[0] as f64).max(1.0));
+        Ok(Census {
+            particles: self.n_sheet,
+            density_evaluations: w[0] as f64 / sheet,
+            density_visited: w[1] as f64 / evals,
+            density_accepted: w[2] as f64 / evals,
+            forces_visited: w[3] as f64 / sheet,
+            forces_accepted: w[4] as f64 / sheet,
+        })
     }
 }

@@ -8,6 +8,9 @@
 //! the neighbour loops do their full work. Stepping starts after two warm-up steps; the clock
 //! stops after the last batch has completed on the device.
 
+pub mod scene_bench;
+pub mod traffic;
+
 use crate::backend::make_backend;
 use crate::backend::Backend;
 use crate::backend::BackendChoice;
@@ -61,8 +64,13 @@ pub struct BenchRow {
     pub steps: u64,
     pub wall_s: f64,
     pub particle_steps_per_s: f64,
-    /// Milliseconds per step of each pass (GPU: each pass group repeated alone, wall clock).
-    pub pass_ms: Vec<(String, f64)>,
+    /// Per pass group (GPU): time per step, and the traffic model's bytes and reference time.
+    pub passes: Vec<PassRow>,
+    /// Neighbour candidates per particle (GPU: a counting density and forces pass).
+    pub census: Option<crate::gpu::Census>,
+    /// The whole step's traffic at the reference GPU's bandwidth: particle-steps/s bounds,
+    /// streamed bytes only and with every gather from memory.
+    pub reference_bound: Option<(f64, f64)>,
     /// GPU memory of the resident buffers per particle slot (0 for the CPU).
     pub gpu_bytes_per_particle: f64,
     pub gpu_bytes: u64,
@@ -71,9 +79,25 @@ pub struct BenchRow {
     pub build_s: f64,
 }
 
+/// One pass group of a GPU row.
+#[derive(Debug, Serialize)]
+pub struct PassRow {
+    pub pass: String,
+    /// Wall clock of the group repeated alone, device sync included.
+    pub wall_ms: f64,
+    /// The device's timestamps around it, where the adapter has them.
+    pub device_ms: Option<f64>,
+    pub streamed_bytes_per_particle: f64,
+    pub gathered_bytes_per_particle: f64,
+    /// Time per step at the reference bandwidth: streamed only, and with every gather.
+    pub reference_ms: (f64, f64),
+}
+
 #[derive(Debug, Serialize)]
 pub struct BenchReport {
     pub scene: &'static str,
+    /// The GPU whose bandwidth the reference figures assume.
+    pub reference_gpu: &'static str,
     pub rows: Vec<BenchRow>,
     /// t(largest N) / t(N/10) per backend, where both were run (linear scaling gives 10).
     pub cost_ratios: Vec<(String, u64, u64, f64)>,
@@ -125,7 +149,9 @@ pub fn run_one(choice: BackendChoice, n: u64, steps: u64) -> Result<BenchRow> {
         steps: taken,
         wall_s,
         particle_steps_per_s: particles as f64 * taken as f64 / wall_s.max(1e-12),
-        pass_ms: vec![],
+        passes: vec![],
+        census: None,
+        reference_bound: None,
         gpu_bytes_per_particle: 0.0,
         gpu_bytes: 0,
         readbacks_per_step: 0.0,
@@ -138,11 +164,28 @@ pub fn run_one(choice: BackendChoice, n: u64, steps: u64) -> Result<BenchRow> {
         row.gpu_bytes = bytes;
         row.gpu_bytes_per_particle = per;
         row.adapter = g.adapter();
-        row.pass_ms = g
-            .profile(5)?
-            .into_iter()
-            .map(|(k, v)| (k.to_string(), v))
+        let times = g.profile(5)?;
+        let census = g.census()?;
+        let model = traffic::traffic(&census);
+        let total: f64 = model.iter().map(|t| t.streamed_bytes).sum();
+        let gathered: f64 = model.iter().map(|t| t.gathered_bytes).sum();
+        let bw = traffic::REFERENCE_BYTES_PER_S;
+        row.reference_bound = Some((bw / total, bw / (total + gathered)));
+        row.passes = times
+            .iter()
+            .map(|t| {
+                let m = model.iter().find(|m| m.pass == t.name);
+                PassRow {
+                    pass: t.name.to_string(),
+                    wall_ms: t.wall_ms,
+                    device_ms: t.device_ms,
+                    streamed_bytes_per_particle: m.map_or(0.0, |m| m.streamed_bytes),
+                    gathered_bytes_per_particle: m.map_or(0.0, |m| m.gathered_bytes),
+                    reference_ms: m.map_or((0.0, 0.0), |m| m.reference_ms(particles)),
+                }
+            })
             .collect();
+        row.census = Some(census);
     }
     Ok(row)
 }
@@ -163,9 +206,7 @@ pub fn cmd_bench(
                     "{:<5} {:>9} particles {:>4} steps {:>8.3} s {:>12.4e} particle-steps/s  {}",
                     r.backend, r.particles, r.steps, r.wall_s, r.particle_steps_per_s, r.adapter
                 );
-                for (k, v) in &r.pass_ms {
-                    println!("        {k:<26} {v:>10.3} ms/step");
-                }
+                print_explained(&r);
                 if r.gpu_bytes > 0 {
                     println!(
                         "        GPU memory {:.1} MiB, {:.0} B/particle, {:.4} readbacks/step",
@@ -202,7 +243,8 @@ pub fn cmd_bench(
         }
     }
     let report = BenchReport {
-        scene: "dam break in a closed flat basin, spacing 0.5 m, depth 1 m (src/bench.rs)",
+        scene: "dam break in a closed flat basin, spacing 0.5 m, depth 1 m (src/bench/mod.rs)",
+        reference_gpu: traffic::REFERENCE_GPU,
         rows,
         cost_ratios: ratios,
     };
@@ -214,4 +256,49 @@ pub fn cmd_bench(
         crate::report::write_atomic(p, text.as_bytes())?;
     }
     Ok(())
+}
+
+/// The GPU row's passes, census and reference bound, as the table prints them.
+fn print_explained(r: &BenchRow) {
+    if r.passes.is_empty() {
+        return;
+    }
+    println!(
+        "        {:<26} {:>9} {:>9} {:>9} {:>9} {:>10}",
+        "pass (ms/step)", "wall", "device", "B/p read", "B/p gath", "H100 ms"
+    );
+    for p in &r.passes {
+        let device = p.device_ms.map_or("-".to_string(), |d| format!("{d:.3}"));
+        println!(
+            "        {:<26} {:>9.3} {:>9} {:>9.0} {:>9.0} {:>4.3}–{:.3}",
+            p.pass,
+            p.wall_ms,
+            device,
+            p.streamed_bytes_per_particle,
+            p.gathered_bytes_per_particle,
+            p.reference_ms.0,
+            p.reference_ms.1
+        );
+    }
+    if let Some(c) = &r.census {
+        println!(
+            "        neighbours per particle: density {:.2} evaluations × {:.1} visited / {:.1} accepted ({:.0} %); forces {:.1} visited / {:.1} accepted ({:.0} %)",
+            c.density_evaluations,
+            c.density_visited,
+            c.density_accepted,
+            100.0 * c.density_accepted / c.density_visited.max(1e-9),
+            c.forces_visited,
+            c.forces_accepted,
+            100.0 * c.forces_accepted / c.forces_visited.max(1e-9)
+        );
+    }
+    if let Some((lo, hi)) = r.reference_bound {
+        println!(
+            "        bandwidth bound on {}: {:.3e} particle-steps/s (streamed only), {:.3e} (every gather from memory); measured {:.3e}",
+            traffic::REFERENCE_GPU,
+            lo,
+            hi,
+            r.particle_steps_per_s
+        );
+    }
 }

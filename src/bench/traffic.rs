@@ -1,0 +1,128 @@
+//! What one GPU step moves through memory, per particle, and the time a reference GPU's memory
+//! bandwidth would need for it: the bench's explanation of its own figures.
+//!
+//! Per pass group, two figures in bytes per particle-step:
+//! - **streamed**: every per-particle buffer an entry point binds, read once (and written back
+//!   once where the entry point writes it); grid and table buffers are left out (they scale
+//!   with cells, not particles). This is the traffic of a pass whose neighbour reads all hit
+//!   the cache.
+//! - **gathered**: the neighbour reads the census counts (density: 8 bytes of position per
+//!   candidate visited and 4 of mass per accepted, for each evaluation of ρ(h); forces: 8 of
+//!   position and 16 of mass/density/h/Ω per candidate, 8 of velocity per accepted). This is
+//!   the extra traffic if none of them hit the cache.
+
+use crate::gpu::bindings;
+use crate::gpu::resident::per_particle_bytes;
+use crate::gpu::Census;
+use serde::Serialize;
+
+/// The H100 SXM's HBM3 bandwidth (NVIDIA's data sheet), the reference for the bound.
+pub const REFERENCE_GPU: &str = "NVIDIA H100 SXM (3.35 TB/s)";
+pub const REFERENCE_BYTES_PER_S: f64 = 3.35e12;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct PassTraffic {
+    pub pass: &'static str,
+    pub streamed_bytes: f64,
+    pub gathered_bytes: f64,
+}
+
+impl PassTraffic {
+    /// Milliseconds per step for `particles` at the reference bandwidth: streamed only, and
+    /// with every gather from memory.
+    pub fn reference_ms(&self, particles: u64) -> (f64, f64) {
+        let ms = |bytes: f64| bytes * particles as f64 / REFERENCE_BYTES_PER_S * 1e3;
+        (
+            ms(self.streamed_bytes),
+            ms(self.streamed_bytes + self.gathered_bytes),
+        )
+    }
+}
+
+/// The entry points of each pass group as `GpuBackend::profile` times them.
+const GROUPS: [(&str, &str, &[&str]); 4] = [
+    (
+        "sort + reorder",
+        "sort.wgsl",
+        &[
+            "clear",
+            "count",
+            "scan_blocks",
+            "scan_totals",
+            "add_offsets",
+            "scatter",
+            "order_cells",
+            "reorder_motion",
+            "reorder_rest",
+            "counts",
+        ],
+    ),
+    ("density", "density.wgsl", &["density"]),
+    ("forces", "forces.wgsl", &["forces", "forces_walls"]),
+    (
+        "integrate (kicks, drift)",
+        "integrate.wgsl",
+        &["kick_drift", "kick"],
+    ),
+];
+
+/// The traffic of each pass group, from the binding plan and the census.
+pub fn traffic(census: &Census) -> Vec<PassTraffic> {
+    let plan = bindings::plan();
+    let per = per_particle_bytes();
+    GROUPS
+        .iter()
+        .map(|&(pass, file, entries)| {
+            let streamed: u64 = entries
+                .iter()
+                .map(|e| {
+                    let usage = plan.slots[plan.slot(file, e)];
+                    (0..per.len())
+                        .filter(|&b| usage.group0 & (1 << b) != 0)
+                        .map(|b| per[b])
+                        .sum::<u64>()
+                })
+                .sum();
+            let gathered = match pass {
+                "density" => {
+                    census.density_evaluations
+                        * (8.0 * census.density_visited + 4.0 * census.density_accepted)
+                }
+                "forces" => 24.0 * census.forces_visited + 8.0 * census.forces_accepted,
+                _ => 0.0,
+            };
+            PassTraffic {
+                pass,
+                streamed_bytes: streamed as f64,
+                gathered_bytes: gathered,
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_traffic_model_counts_bound_buffers_and_census_gathers() {
+        let census = Census {
+            particles: 1,
+            density_evaluations: 3.0,
+            density_visited: 40.0,
+            density_accepted: 20.0,
+            forces_visited: 50.0,
+            forces_accepted: 25.0,
+        };
+        let t = traffic(&census);
+        let density = t.iter().find(|p| p.pass == "density").unwrap();
+        assert_eq!(density.gathered_bytes, 3.0 * (8.0 * 40.0 + 4.0 * 20.0));
+        // density binds positions, masses and accelerations (16 bytes each per particle).
+        assert_eq!(density.streamed_bytes, 48.0);
+        let sort = t.iter().find(|p| p.pass == "sort + reorder").unwrap();
+        assert_eq!(sort.gathered_bytes, 0.0);
+        assert!(sort.streamed_bytes > density.streamed_bytes);
+        let (lo, hi) = density.reference_ms(1_000_000);
+        assert!(lo < hi && (lo - 48e6 / 3.35e12 * 1e3).abs() < 1e-12);
+    }
+}
