@@ -47,14 +47,45 @@ fn passing_cases_exit_0_and_write_both_reports() {
 fn a_failing_case_fails_the_command_and_says_why() {
     let Some(_) = common::data_dir() else { return };
     let dir = tempfile::tempdir().unwrap();
-    // Water thrown into a corner piles up there (measured: 1349 neighbours; issue 8).
-    let o = stress("corners", dir.path());
+    // 100 m of water beside 1 cm: the bore sweeps the light particles ahead faster than the
+    // physical bound (measured 129 m/s on the CPU against 62.6; issue 8, not solved).
+    let o = stress("deep_beside_shallow", dir.path());
     assert_eq!(o.status.code(), Some(1));
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(
-        text.contains("corners") && text.contains("neighbours"),
+        text.contains("deep_beside_shallow") && text.contains("> bound"),
         "{text}"
     );
     let md = std::fs::read_to_string(dir.path().join("stress.md")).unwrap();
-    assert!(md.contains("| corners | cpu | **no** |"), "{md}");
+    assert!(
+        md.contains("| deep_beside_shallow | cpu | **no** |"),
+        "{md}"
+    );
+}
+
+/// The cases that pass today keep passing on every backend (a regression guard; the failing
+/// ones, lake_merewether, deep_beside_shallow and jet_into_wall, are issue 8's open work, and
+/// the pit takes two minutes, so `freshet stress` itself is not in CI).
+#[test]
+fn the_cases_that_pass_keep_passing() {
+    let Some(_) = common::data_dir() else { return };
+    for case in [
+        "lake_zurich",
+        "lake_jacksboro",
+        "thin_film",
+        "corners",
+        "dam_break_zurich",
+        "waterfall",
+        "beyond_gpu_limit",
+        "nodata_release",
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let o = stress(case, dir.path());
+        assert!(
+            o.status.success(),
+            "{case}: {}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
 }

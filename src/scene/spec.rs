@@ -160,7 +160,7 @@ fn d_h_factor() -> f64 {
     2.66
 }
 fn d_h_min() -> f64 {
-    0.5
+    0.25
 }
 fn d_h_max() -> f64 {
     3.0
