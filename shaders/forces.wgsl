@@ -135,45 +135,40 @@ fn forces_walls(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     if (ctl.running == 0u || i >= ctl.n_sheet) {
         return;
     }
-    let pi = pv[i].xy;
-    let vi = pv[i].zw;
-    let ri = mr[i].y;
-    let hi = mr[i].z;
-    let oi = mr[i].w;
-    let g = prm.gravity;
-    let rw = prm.water_density;
-    let ci = wave_speed(ri);
+    // me = (x, y, vx, vy), mi = (m, ρ, h, Ω) of particle i.
+    let me = pv[i];
+    let mi = mr[i];
     var a = ax[i].xy;
     if (BOUNDARY) {
         for (var dy = -1; dy <= 1; dy++) {
-            let span = bnd_span(pi, dy);
+            let span = bnd_span(me.xy, dy);
             for (var k = span.x; k < span.y; k++) {
                 let bp = bnd[k];
-                let x = pi - bp.xy;
+                let x = me.xy - bp.xy;
                 let r = length(x);
-                if (r >= hi || r <= 0.0) {
+                if (r >= mi.z || r <= 0.0) {
                     continue;
                 }
-                let gi = grad_factor(r, hi) * x;
+                let gi = grad_factor(r, mi.z) * x;
                 let v = bp.z;
                 if (PRESSURE == 1u) {
-                    a -= prm.gas_rho0 * v * gas_p(ri) / (ri * ri) * gi;
+                    a -= prm.gas_rho0 * v * gas_p(mi.y) / (mi.y * mi.y) * gi;
                 } else if (BED == 0u) {
                     // Mirror of particle i itself: mass ρ_i V_k, density ρ_i. In the
                     // surface-gradient form the mirror's η is η_i and its term is zero.
-                    a -= g / rw * ri * v * gi / oi;
+                    a -= prm.gravity / prm.water_density * mi.y * v * gi / mi.w;
                 }
-                let vx = dot(vi, x);
+                let vx = dot(me.zw, x);
                 if (VISCOSITY >= 2u && vx < 0.0) {
-                    let mu = hi * vx / (r * r + 0.01 * hi * hi);
-                    let pib = -prm.alpha_visc * ci * mu / ri;
-                    a -= ri * v * pib * gi;
+                    let mu = mi.z * vx / (r * r + 0.01 * mi.z * mi.z);
+                    let pib = -prm.alpha_visc * wave_speed(mi.y) * mu / mi.y;
+                    a -= mi.y * v * pib * gi;
                 }
             }
         }
     }
     if (BED == 0u || PRESSURE == 1u) {
-        a -= g * bed_sample(pi).yz;
+        a -= prm.gravity * bed_sample(me.xy).yz;
     }
     ax[i] = vec4<f32>(a, ax[i].zw);
 }

@@ -248,7 +248,12 @@ pub fn cmd_bench(
         rows,
         cost_ratios: ratios,
     };
-    let text = serde_json::to_string_pretty(&report).map_err(|e| Error::run(e.to_string()))?;
+    emit_report(&report, json, out)
+}
+
+/// A report as JSON: on stdout with `--json`, and into `--out` (atomically) when given.
+pub(crate) fn emit_report(report: &impl Serialize, json: bool, out: Option<&Path>) -> Result<()> {
+    let text = serde_json::to_string_pretty(report).map_err(|e| Error::run(e.to_string()))?;
     if json {
         println!("{text}");
     }

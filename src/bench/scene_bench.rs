@@ -107,12 +107,5 @@ pub fn cmd_scene_bench(
         rows,
         gpu_over_cpu,
     };
-    let text = serde_json::to_string_pretty(&report).map_err(|e| Error::run(e.to_string()))?;
-    if json {
-        println!("{text}");
-    }
-    if let Some(p) = out {
-        crate::report::write_atomic(p, text.as_bytes())?;
-    }
-    Ok(())
+    super::emit_report(&report, json, out)
 }
