@@ -423,8 +423,10 @@ fn search_row(x: vec2<f32>, k: u32) -> Row {
 // rest keep their order: sums over r < reach are those of the full 5 × 5 block, bit for bit.
 fn search_row_within(x: vec2<f32>, k: u32, reach: f32) -> Row {
     let e = k / ROWS;
-    // Inflated past f32 rounding of r and of the cell arithmetic.
-    let rr = reach * (1.0 + 1e-5) + 1e-30;
+    // Inflated past f32 rounding of r (relative) and of the cell arithmetic, whose error grows
+    // with the coordinates (absolute: a few ulps of the domain's extent).
+    let slack = 1e-6 * (prm.width + prm.height);
+    let rr = reach * (1.0 + 1e-5) + slack;
     let im = image(e, x, rr);
     if (im.x == 0.0) {
         return Row(x, vec2<f32>(1.0), vec2<f32>(0.0), vec2<u32>(0u), e);
@@ -438,7 +440,7 @@ fn search_row_within(x: vec2<f32>, k: u32, reach: f32) -> Row {
     if (gap >= rr) {
         return Row(q, im.xy, im.zw, vec2<u32>(0u), e);
     }
-    let w = sqrt(rr * rr - gap * gap) * (1.0 + 1e-5);
+    let w = sqrt(rr * rr - gap * gap) * (1.0 + 1e-5) + slack;
     let a = max(i32(floor((q.x - w) / cell)), c.x - REACH);
     let b = min(i32(floor((q.x + w) / cell)), c.x + REACH);
     return Row(q, im.xy, im.zw, cols_span(a, b, cy), e);

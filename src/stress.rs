@@ -191,9 +191,9 @@ fn cases() -> Vec<Case> {
         ),
         Case {
             name: "beyond_gpu_limit",
-            what: "a billion particles: more than any adapter's storage buffers hold",
+            what: "3e9 particles: more than the GPU backend addresses (u32::MAX / 2) on any adapter",
             scene: "[terrain]\nkind = \"flat\"\nsize = [10000.0, 10000.0]\ncell = 10.0\n\
-                    [particles]\nspacing = 0.3\nmax_particles = 2000000000\n\
+                    [particles]\nspacing = 0.18\nmax_particles = 4000000000\n\
                     [time]\nend = 1.0\noutput_every = 1.0\nfields = []\n\
                     [[water]]\nregion = { rect = [0.0, 0.0, 10000.0, 10000.0] }\ndepth = 0.1\n"
                 .into(),
@@ -287,9 +287,10 @@ fn run_case(case: &Case, choice: BackendChoice, out: &Path) -> Outcome {
         note: String::new(),
     };
     let start = Instant::now();
-    if matches!(case.expect, Expect::RefusedOverDeviceLimit) && choice == BackendChoice::Cpu {
+    if matches!(case.expect, Expect::RefusedOverDeviceLimit) && choice != BackendChoice::Gpu {
+        // The CPU has no device limit, and `auto` would fall back to it and place them all.
         o.pass = true;
-        o.note = "not run: the CPU backend has no device limit".into();
+        o.note = "not run: only the GPU backend has a device limit".into();
         return o;
     }
     for (name, contents) in &case.files {

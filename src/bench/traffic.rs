@@ -2,10 +2,10 @@
 //! bandwidth would need for it: the bench's explanation of its own figures.
 //!
 //! Per pass group, two figures in bytes per particle-step:
-//! - **streamed**: every per-particle buffer an entry point binds, read once (and written back
-//!   once where the entry point writes it); grid and table buffers are left out (they scale
-//!   with cells, not particles). This is the traffic of a pass whose neighbour reads all hit
-//!   the cache.
+//! - **streamed**: every per-particle buffer an entry point binds, counted once per particle
+//!   (writes back are not counted separately, so this is a lower bound); grid and table buffers
+//!   are left out (they scale with cells, not particles). This is the traffic of a pass whose
+//!   neighbour reads all hit the cache.
 //! - **gathered**: the neighbour reads the census counts (density: 8 bytes of position per
 //!   candidate visited and 4 of mass per accepted, for each evaluation of ρ(h); forces: 8 of
 //!   position and 16 of mass/density/h/Ω per candidate, 8 of velocity per accepted). This is
@@ -39,7 +39,8 @@ impl PassTraffic {
     }
 }
 
-/// The entry points of each pass group as `GpuBackend::profile` times them.
+/// The entry points of each pass group as `GpuBackend::profile` times them (its "kick" is the
+/// closing half kick alone).
 const GROUPS: [(&str, &str, &[&str]); 4] = [
     (
         "sort + reorder",
@@ -59,11 +60,7 @@ const GROUPS: [(&str, &str, &[&str]); 4] = [
     ),
     ("density", "density.wgsl", &["density"]),
     ("forces", "forces.wgsl", &["forces", "forces_walls"]),
-    (
-        "integrate (kicks, drift)",
-        "integrate.wgsl",
-        &["kick_drift", "kick"],
-    ),
+    ("kick", "integrate.wgsl", &["kick"]),
 ];
 
 /// The traffic of each pass group, from the binding plan and the census.

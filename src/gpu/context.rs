@@ -127,21 +127,30 @@ fn ranked() -> Vec<wgpu::Adapter> {
     all
 }
 
+/// A `WGPU_ADAPTER_NAME` that matches none of the adapters there are is bad input (for `gpu`
+/// and `auto` alike: a misspelt name must not quietly mean the CPU).
+pub fn check_adapter_name() -> Result<()> {
+    let Ok(w) = std::env::var("WGPU_ADAPTER_NAME") else {
+        return Ok(());
+    };
+    let infos: Vec<wgpu::AdapterInfo> = ranked().iter().map(|a| a.get_info()).collect();
+    if infos.is_empty() || choose(&infos).is_some() {
+        return Ok(());
+    }
+    let names: Vec<&str> = infos.iter().map(|i| i.name.as_str()).collect();
+    Err(Error::bad(format!(
+        "WGPU_ADAPTER_NAME={w} matches none of the adapters: {}",
+        names.join(", ")
+    )))
+}
+
 impl GpuContext {
     /// The chosen adapter's device, or `Ok(None)` when there is no adapter at all.
     pub fn new() -> Result<Option<GpuContext>> {
+        check_adapter_name()?;
         let all = ranked();
         let infos: Vec<wgpu::AdapterInfo> = all.iter().map(|a| a.get_info()).collect();
         let Some(k) = choose(&infos) else {
-            if let Ok(w) = std::env::var("WGPU_ADAPTER_NAME") {
-                if !infos.is_empty() {
-                    let names: Vec<&str> = infos.iter().map(|i| i.name.as_str()).collect();
-                    return Err(Error::bad(format!(
-                        "WGPU_ADAPTER_NAME={w} matches none of the adapters: {}",
-                        names.join(", ")
-                    )));
-                }
-            }
             return Ok(None);
         };
         GpuContext::open(&all[k]).map(Some)

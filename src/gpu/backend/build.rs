@@ -220,11 +220,12 @@ impl GpuBackend {
             .limits
             .max_storage_buffer_binding_size
             .min(ctx.limits.max_buffer_size);
-        let most = max_binding / 16;
+        // Slots are u32 indices (capacity at most u32::MAX / 2).
+        let most = (max_binding / 16).min(u32::MAX as u64 / 2);
         let needed = scene.estimated_particles() as f64 + scene.inflow_particles();
         if needed > most as f64 {
             return Err(Error::bad(format!(
-                "the scene needs about {needed:.0} particles; this adapter holds at most {most} ({max_binding} bytes per storage buffer, max_storage_buffer_binding_size, at 16 bytes per particle) (adapter {})",
+                "the scene needs about {needed:.0} particles; this adapter holds at most {most} (the smaller of {max_binding} bytes per storage buffer, max_storage_buffer_binding_size, at 16 bytes per particle, and the u32 slot range / 2) (adapter {})",
                 ctx.describe()
             )));
         }

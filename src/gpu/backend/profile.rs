@@ -90,7 +90,7 @@ impl GpuBackend {
                 }),
             ),
             (
-                "integrate (kicks, drift)",
+                "kick",
                 1,
                 Box::new(|pass: &mut wgpu::ComputePass| {
                     self.passes
@@ -127,14 +127,16 @@ impl GpuBackend {
                 }
                 let read = self.finish_and_read(enc, &copies)?;
                 if timing {
-                    let wall_ms = t0.elapsed().as_secs_f64() * 1e3 / (reps * per) as f64;
+                    // Per step: a group that records `per` steps' worth counts one of them.
+                    let runs = (reps * per) as f64;
+                    let wall_ms = t0.elapsed().as_secs_f64() * 1e3 / runs;
                     let device_ms = read.get(1).map(|b| {
                         let t: Vec<u64> = bytemuck::pod_collect_to_vec(b);
-                        t[1].saturating_sub(t[0]) as f64 * period_ns * 1e-6 / reps as f64
+                        t[1].saturating_sub(t[0]) as f64 * period_ns * 1e-6 / runs
                     });
                     out.push(PassTime {
                         name,
-                        wall_ms: wall_ms * *per as f64,
+                        wall_ms,
                         device_ms,
                     });
                 }
