@@ -25,9 +25,8 @@ pub fn make_backend(scene: &Scene, choice: BackendChoice) -> Result<Box<dyn Back
         BackendChoice::Auto => {
             // Each adapter in turn, best first; an adapter that cannot run this scene (a limit)
             // is passed over, and the CPU, which can, comes last. Why is said in the name.
-            crate::gpu::context::check_adapter_name()?;
             let mut passed_over = Vec::new();
-            for ctx in GpuContext::each() {
+            for ctx in GpuContext::each()? {
                 // A device that cannot be opened (a limit it lacks, or a driver failure) is
                 // passed over too.
                 let built = match ctx {

@@ -23,7 +23,7 @@ pub struct Usage {
 #[derive(Debug)]
 pub struct BindingPlan {
     /// (file, entry point) → index into `slots`.
-    by_entry: BTreeMap<(&'static str, String), usize>,
+    by_entry: BTreeMap<(String, String), usize>,
     /// One bind-group layout per distinct usage.
     pub slots: Vec<Usage>,
     /// The largest storage-buffer count of any entry point, and which one it is.
@@ -37,17 +37,9 @@ impl BindingPlan {
     pub fn slot(&self, file: &str, entry: &str) -> usize {
         *self
             .by_entry
-            .get(&(file_key(file), entry.to_string()))
+            .get(&(file.to_string(), entry.to_string()))
             .unwrap_or_else(|| panic!("{file} has no entry point {entry}"))
     }
-}
-
-fn file_key(file: &str) -> &'static str {
-    super::shader_sources()
-        .into_iter()
-        .map(|(f, _)| f)
-        .find(|f| *f == file)
-        .unwrap_or_else(|| panic!("no pass file {file}"))
 }
 
 /// The plan, computed once per process from the shaders as compiled.
@@ -68,7 +60,7 @@ pub fn plan() -> &'static BindingPlan {
                     slots.push(usage);
                     slots.len() - 1
                 });
-                by_entry.insert((file, entry), slot);
+                by_entry.insert((file.to_string(), entry), slot);
             }
         }
         BindingPlan {

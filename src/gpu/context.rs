@@ -127,14 +127,13 @@ fn ranked() -> Vec<wgpu::Adapter> {
     all
 }
 
-/// A `WGPU_ADAPTER_NAME` that matches none of the adapters there are is bad input (for `gpu`
-/// and `auto` alike: a misspelt name must not quietly mean the CPU).
-pub fn check_adapter_name() -> Result<()> {
+/// A `WGPU_ADAPTER_NAME` that matches none of `infos` (when there are any) is bad input (for
+/// `gpu` and `auto` alike: a misspelt name must not quietly mean the CPU).
+fn check_adapter_name(infos: &[wgpu::AdapterInfo]) -> Result<()> {
     let Ok(w) = std::env::var("WGPU_ADAPTER_NAME") else {
         return Ok(());
     };
-    let infos: Vec<wgpu::AdapterInfo> = ranked().iter().map(|a| a.get_info()).collect();
-    if infos.is_empty() || choose(&infos).is_some() {
+    if infos.is_empty() || choose(infos).is_some() {
         return Ok(());
     }
     let names: Vec<&str> = infos.iter().map(|i| i.name.as_str()).collect();
@@ -147,9 +146,9 @@ pub fn check_adapter_name() -> Result<()> {
 impl GpuContext {
     /// The chosen adapter's device, or `Ok(None)` when there is no adapter at all.
     pub fn new() -> Result<Option<GpuContext>> {
-        check_adapter_name()?;
         let all = ranked();
         let infos: Vec<wgpu::AdapterInfo> = all.iter().map(|a| a.get_info()).collect();
+        check_adapter_name(&infos)?;
         let Some(k) = choose(&infos) else {
             return Ok(None);
         };
@@ -157,19 +156,23 @@ impl GpuContext {
     }
 
     /// A device on each adapter `WGPU_ADAPTER_NAME` allows, best first, opened lazily; an
-    /// adapter that cannot run the backend yields its refusal (a `BadInput`) instead.
-    pub fn each() -> impl Iterator<Item = Result<GpuContext>> {
+    /// adapter that cannot run the backend yields its refusal instead. A name that matches
+    /// none of the adapters is refused up front.
+    pub fn each() -> Result<impl Iterator<Item = Result<GpuContext>>> {
+        let all = ranked();
+        let infos: Vec<wgpu::AdapterInfo> = all.iter().map(|a| a.get_info()).collect();
+        check_adapter_name(&infos)?;
         let wanted = std::env::var("WGPU_ADAPTER_NAME")
             .ok()
             .map(|s| s.to_lowercase());
-        ranked()
+        Ok(all
             .into_iter()
             .filter(move |a| {
                 wanted
                     .as_ref()
                     .is_none_or(|w| a.get_info().name.to_lowercase().contains(w))
             })
-            .map(|a| GpuContext::open(&a))
+            .map(|a| GpuContext::open(&a)))
     }
 
     /// Opens a device on `adapter` with only the limits the pipelines need.
