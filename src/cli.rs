@@ -56,12 +56,45 @@ pub struct RunArgs {
     /// How many checkpoints to keep.
     #[arg(long, default_value_t = defaults::KEEP_CHECKPOINTS)]
     pub keep_checkpoints: usize,
+    /// Also render every output frame to frames/ (1280 × 720; `freshet render` has the options).
+    #[arg(long)]
+    pub frames: bool,
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// Frame width in pixels (even).
+    #[arg(long, default_value_t = 1280)]
+    pub width: u32,
+    /// Frame height in pixels (even).
+    #[arg(long, default_value_t = 720)]
+    pub height: u32,
+    /// Bilateral filter iterations [default: the scene's render.filter_iterations, 3].
+    #[arg(long)]
+    pub filter_iterations: Option<u32>,
+    /// Colour the water by a field, with a colour bar.
+    #[arg(long, value_enum, default_value = "water")]
+    pub colour_by: crate::render::ColourBy,
+    /// The colour map's range `LOW,HIGH` [default: 0 to the first frame's maximum].
+    #[arg(long, value_delimiter = ',', num_args = 2)]
+    pub range: Option<Vec<f64>>,
+    /// Render one still at this simulated time (s) instead of every frame.
+    #[arg(long)]
+    pub at: Option<f64>,
+    /// Assemble the frames into this video (ffmpeg, libx264, yuv420p).
+    #[arg(long)]
+    pub video: Option<PathBuf>,
 }
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Simulate a scene and write its run directory.
     Run(RunArgs),
+    /// Simulate a scene and render every output frame offscreen (screen-space fluid
+    /// rendering) to frames/frame_%06d.png in its run directory; --video assembles them.
+    Render(RenderArgs),
     /// Validate a scene and print the plan: passes, particles, memory, dt estimate.
     Check {
         scene: PathBuf,
@@ -82,7 +115,7 @@ pub enum Command {
         /// Particle counts, comma-separated.
         #[arg(long, value_delimiter = ',', default_value = "10000,100000,1000000")]
         particles: Vec<u64>,
-        /// Timed steps per run (after two warm-up steps).
+        /// Timed steps per run (after two warm-up steps); with --render, frames.
         #[arg(long, default_value_t = 20)]
         steps: u64,
         /// Print the report as JSON instead of a table.
@@ -97,6 +130,12 @@ pub enum Command {
         /// Simulated time the scene bench runs to [default: the scene's end].
         #[arg(long, requires = "scene")]
         until: Option<f64>,
+        /// Bench the renderer instead: ms per frame and per pass on the bench scene's particles.
+        #[arg(long, conflicts_with = "scene")]
+        render: bool,
+        /// Frame size of the render bench, WIDTHxHEIGHT.
+        #[arg(long, default_value = "1280x720", value_parser = parse_size)]
+        size: (u32, u32),
     },
     /// Stiff and extreme cases (real-terrain lakes, a stiff gas law, thin films, jets, corners,
     /// NoData), each with a pass criterion, on each backend; writes stress.md and stress.csv.
@@ -134,4 +173,13 @@ impl RunArgs {
             _ => unreachable!("`freshet run` parses as the run command"),
         }
     }
+}
+
+/// `WIDTHxHEIGHT`, e.g. `1920x1080`.
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("{s}: give WIDTHxHEIGHT, e.g. 1280x720"))?;
+    let n = |v: &str| v.trim().parse::<u32>().map_err(|e| format!("{s}: {e}"));
+    Ok((n(w)?, n(h)?))
 }

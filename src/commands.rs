@@ -2,11 +2,13 @@
 
 use crate::backend::BackendChoice;
 use crate::backend::{make_backend, Backend};
-use crate::cli::{Cli, Command, RunArgs, SceneArgs};
+use crate::cli::{Cli, Command, RenderArgs, RunArgs, SceneArgs};
 use crate::cpu::CpuBackend;
 use crate::error::{Error, Result};
 use crate::model::plan::Plan;
+use crate::render::RenderSettings;
 use crate::run::outputs::say;
+use crate::run::outputs::FrameOptions;
 use crate::run::{run, Control, Event, RunOptions};
 use crate::scene::{Override, Scene};
 use std::io::IsTerminal;
@@ -15,8 +17,9 @@ use std::sync::Arc;
 
 pub fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
-        None => cmd_run(RunArgs::defaults()),
-        Some(Command::Run(a)) => cmd_run(a),
+        None => cmd_run(RunArgs::defaults(), None),
+        Some(Command::Run(a)) => cmd_run(a, None),
+        Some(Command::Render(r)) => cmd_render(r),
         Some(Command::Check { scene, scene_args }) => cmd_check(&scene, &scene_args),
         Some(Command::Watch { run_dir }) => cmd_watch(&run_dir),
         Some(Command::Adapters) => cmd_adapters(),
@@ -28,7 +31,16 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             out,
             scene,
             until,
+            render,
+            size,
         }) => match scene {
+            None if render => crate::bench::render_bench::cmd_render_bench(
+                &particles,
+                size,
+                steps.clamp(1, u32::MAX as u64) as u32,
+                json,
+                out.as_deref(),
+            ),
             Some(path) => {
                 let args = crate::cli::SceneArgs {
                     set: vec![],
@@ -75,7 +87,74 @@ pub fn load_scene(path: Option<&Path>, args: &SceneArgs) -> Result<Scene> {
     }
 }
 
-fn cmd_run(a: RunArgs) -> Result<()> {
+/// `freshet render`: a headless run that renders every output frame (or one, `--at`), with a
+/// progress bar on a terminal and log lines otherwise. Refused before anything is written when
+/// there is no adapter or the frame size does not fit it.
+fn cmd_render(r: RenderArgs) -> Result<()> {
+    let mut a = r.run;
+    a.headless = true;
+    if let Some(t) = r.at {
+        if !(t.is_finite() && t >= 0.0) {
+            return Err(Error::bad(format!(
+                "--at {t}: must be a simulated time of zero or more seconds"
+            )));
+        }
+    }
+    let scene = match &a.resume {
+        Some(dir) => crate::run::load_resume(dir)?.0,
+        None => load_scene(a.scene.as_deref(), &a.scene_args)?,
+    };
+    if let Some(t) = r.at {
+        if t > scene.spec.time.end {
+            return Err(Error::bad(format!(
+                "--at {t}: after the scene's end, t = {} s",
+                scene.spec.time.end
+            )));
+        }
+        a.until = Some(if t > 0.0 {
+            t
+        } else {
+            scene.spec.time.output_every.min(scene.spec.time.end)
+        });
+    }
+    let mut settings = RenderSettings::for_scene(&scene, r.width, r.height);
+    if let Some(k) = r.filter_iterations {
+        settings.filter_iterations = k;
+    }
+    settings.colour_by = r.colour_by;
+    if let Some(v) = &r.range {
+        if v.len() != 2 || !(v[0].is_finite() && v[1].is_finite() && v[1] > v[0]) {
+            return Err(Error::bad(format!(
+                "--range {v:?}: give LOW,HIGH with LOW < HIGH"
+            )));
+        }
+        settings.range = Some([v[0], v[1]]);
+    }
+    let ctx = crate::run::outputs::render_context()?;
+    settings.check(ctx.limits.max_texture_dimension_2d)?;
+    drop(ctx);
+    if let Some(v) = &r.video {
+        let dir = v.parent().filter(|p| !p.as_os_str().is_empty());
+        if dir.is_some_and(|d| !d.is_dir()) {
+            return Err(Error::bad(format!(
+                "--video {}: the directory does not exist",
+                v.display()
+            )));
+        }
+    }
+    let progress = std::io::stderr().is_terminal();
+    cmd_run(
+        a,
+        Some(FrameOptions {
+            settings,
+            video: r.video,
+            at: r.at,
+            progress,
+        }),
+    )
+}
+
+fn cmd_run(a: RunArgs, frames: Option<FrameOptions>) -> Result<()> {
     let (scene, resume, scene_dir) = match &a.resume {
         Some(dir) => {
             let (s, r, d) = crate::run::load_resume(dir)?;
@@ -115,10 +194,20 @@ fn cmd_run(a: RunArgs) -> Result<()> {
     });
     let mut backend = make_backend(&scene, choice)?;
     let tty = std::io::stdout().is_terminal() && std::io::stdin().is_terminal() && !a.headless;
+    let frames = frames.or_else(|| {
+        a.frames.then(|| FrameOptions {
+            settings: RenderSettings::for_scene(&scene, 1280, 720),
+            video: None,
+            at: None,
+            progress: false,
+        })
+    });
+    let progress_bar = frames.as_ref().is_some_and(|f| f.progress);
     let opts = RunOptions {
         out: a.out.clone(),
         until: a.until,
-        log: !tty,
+        log: !tty && !progress_bar,
+        frames,
         command: std::env::args().collect::<Vec<_>>().join(" "),
         scene_dir,
         checkpoint_frames: a.checkpoint_every,

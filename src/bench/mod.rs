@@ -8,6 +8,7 @@
 //! the neighbour loops do their full work. Stepping starts after two warm-up steps; the clock
 //! stops after the last batch has completed on the device.
 
+pub mod render_bench;
 pub mod scene_bench;
 pub mod traffic;
 

@@ -175,16 +175,65 @@ impl GpuContext {
             .map(|a| GpuContext::open(&a)))
     }
 
+    /// A device for `freshet render` on the adapter `--backend gpu` would take, or `Ok(None)`
+    /// without an adapter: WebGPU's downlevel defaults (the render passes use vertex buffers
+    /// and fragment shaders only, so GL adapters qualify) with the adapter's own largest
+    /// texture, for frames up to 4K.
+    pub fn for_rendering() -> Result<Option<GpuContext>> {
+        let all = ranked();
+        let infos: Vec<wgpu::AdapterInfo> = all.iter().map(|a| a.get_info()).collect();
+        check_adapter_name(&infos)?;
+        let Some(k) = choose(&infos) else {
+            return Ok(None);
+        };
+        let adapter = &all[k];
+        let limits = wgpu::Limits {
+            max_texture_dimension_2d: adapter.limits().max_texture_dimension_2d,
+            ..wgpu::Limits::downlevel_defaults()
+        };
+        // GL adapters render to float targets only through their own format features.
+        let features = wgpu::Features::TEXTURE_ADAPTER_SPECIFIC_FORMAT_FEATURES;
+        let ctx = GpuContext::open_with(adapter, limits, features)?;
+        use wgpu::TextureFormat as F;
+        for (format, blend) in [(F::R32Uint, false), (F::Rgba16Float, true)] {
+            let f = adapter.get_texture_format_features(format);
+            let renders = f
+                .allowed_usages
+                .contains(wgpu::TextureUsages::RENDER_ATTACHMENT);
+            let blends = f.flags.contains(wgpu::TextureFormatFeatureFlags::BLENDABLE);
+            if !renders || (blend && !blends) {
+                return Err(Error::bad(format!(
+                    "the renderer draws into {format:?} targets{}, which adapter {} cannot",
+                    if blend { " with blending" } else { "" },
+                    ctx.describe()
+                )));
+            }
+        }
+        Ok(Some(ctx))
+    }
+
     /// Opens a device on `adapter` with only the limits the pipelines need.
     fn open(adapter: &wgpu::Adapter) -> Result<GpuContext> {
         let info = adapter.get_info();
         let name = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
         let required = required_limits(&adapter.limits())
             .map_err(|why| Error::bad(format!("{why} (adapter {name})")))?;
+        GpuContext::open_with(adapter, required, wgpu::Features::empty())
+    }
+
+    /// Opens a device with `required` limits, the `wanted` features the adapter has, and
+    /// timestamps where it has them.
+    fn open_with(
+        adapter: &wgpu::Adapter,
+        required: wgpu::Limits,
+        wanted: wgpu::Features,
+    ) -> Result<GpuContext> {
+        let info = adapter.get_info();
+        let name = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
         let desc = wgpu::DeviceDescriptor {
             label: Some("freshet"),
             // Timestamps only where the adapter has them (`freshet bench`'s device times).
-            required_features: adapter.features() & wgpu::Features::TIMESTAMP_QUERY,
+            required_features: adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wanted),
             required_limits: required,
             ..Default::default()
         };

@@ -41,6 +41,8 @@ pub struct RunOptions {
     pub checkpoint_minutes: f64,
     /// How many checkpoints to keep.
     pub keep_checkpoints: usize,
+    /// Render every output frame (`freshet render`, `freshet run --frames`).
+    pub frames: Option<outputs::FrameOptions>,
 }
 
 impl RunOptions {
@@ -71,6 +73,7 @@ impl Default for RunOptions {
             checkpoint_frames: defaults::CHECKPOINT_FRAMES,
             checkpoint_minutes: defaults::CHECKPOINT_MINUTES,
             keep_checkpoints: defaults::KEEP_CHECKPOINTS,
+            frames: None,
         }
     }
 }
@@ -176,7 +179,7 @@ pub fn log_line(s: &FrameStats) -> String {
 }
 
 /// Output targets: every frame time and every field time, in order. `bool` = field only.
-fn targets(scene: &Scene, end: f64) -> Vec<(f64, bool)> {
+pub(crate) fn targets(scene: &Scene, end: f64) -> Vec<(f64, bool)> {
     let every = scene.spec.time.output_every;
     let mut t: Vec<(f64, bool)> = (0..=((end / every + 1e-9).floor() as u64))
         .map(|k| ((k as f64 * every).min(end), false))

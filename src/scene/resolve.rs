@@ -382,6 +382,37 @@ fn check_numbers(spec: &SceneSpec, ctx: &Ctx) -> Result<()> {
     positive(ctx, m.restraint.alpha, "model.restraint.alpha")?;
     nonneg(ctx, spec.friction.manning, "friction.manning")?;
     positive(ctx, spec.output.wet_depth, "output.wet_depth")?;
+    let r = &spec.render;
+    if !(r.fov > 1.0 && r.fov < 170.0) {
+        return Err(ctx.at(
+            "render.fov",
+            format!("{} must be between 1 and 170 degrees", r.fov),
+        ));
+    }
+    positive(ctx, r.exaggeration, "render.exaggeration")?;
+    positive(ctx, r.particle_radius, "render.particle_radius")?;
+    nonneg(ctx, r.obstacle_height, "render.obstacle_height")?;
+    positive(ctx, r.fps, "render.fps")?;
+    if !r.orbit.is_finite() {
+        return Err(ctx.at("render.orbit", format!("{} must be a number", r.orbit)));
+    }
+    for (k, v) in [("render.eye", r.eye), ("render.target", r.target)] {
+        if v.is_some_and(|p| p.iter().any(|c| !c.is_finite())) {
+            return Err(ctx.at(k, "must be three finite numbers"));
+        }
+    }
+    if r.eye.is_some() && r.eye == r.target {
+        return Err(ctx.at("render.eye", "the eye and the target are the same point"));
+    }
+    if r.filter_iterations > 50 {
+        return Err(ctx.at(
+            "render.filter_iterations",
+            format!(
+                "{} is more than the 50 iterations allowed",
+                r.filter_iterations
+            ),
+        ));
+    }
     Ok(())
 }
 

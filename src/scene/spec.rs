@@ -40,6 +40,9 @@ pub struct SceneSpec {
     pub obstacle: Vec<ObstacleSpec>,
     #[serde(default)]
     pub gauge: Vec<GaugeSpec>,
+    /// How `freshet render` draws the scene (camera, filter, water colour); ignored by `run`.
+    #[serde(default)]
+    pub render: RenderSpec,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -499,4 +502,65 @@ pub struct ObstacleSpec {
 pub struct GaugeSpec {
     pub name: String,
     pub at: [f64; 2],
+}
+
+/// What a rendered frame looks like (`freshet render`, `freshet run --frames`). Points are in the
+/// scene's coordinates (as regions are); heights in metres of the terrain. Flags given on the
+/// command line win over these keys.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RenderSpec {
+    /// Camera position [x, y, z]; default: framed on the terrain from the south-south-west.
+    #[serde(default)]
+    pub eye: Option<[f64; 3]>,
+    /// The point the camera looks at [x, y, z]; default: the middle of the terrain.
+    #[serde(default)]
+    pub target: Option<[f64; 3]>,
+    /// Vertical field of view (degrees).
+    #[serde(default = "d_fov")]
+    pub fov: f64,
+    /// Degrees the camera turns about the target (anticlockwise seen from above) over the run.
+    #[serde(default)]
+    pub orbit: f64,
+    /// Vertical exaggeration of terrain and water (1: true scale).
+    #[serde(default = "d_one")]
+    pub exaggeration: f64,
+    /// Bilateral filter iterations on the particle depth (paper: several; 0: unfiltered).
+    #[serde(default = "d_filter_iterations")]
+    pub filter_iterations: u32,
+    /// Sphere radius of a particle, in particle spacings.
+    #[serde(default = "d_particle_radius")]
+    pub particle_radius: f64,
+    /// Height (m) obstacles are drawn to above the highest ground under them (in the model
+    /// they are walls of any height).
+    #[serde(default = "d_obstacle_height")]
+    pub obstacle_height: f64,
+    /// Frames per second of the assembled video.
+    #[serde(default = "d_fps")]
+    pub fps: f64,
+}
+
+fn d_fov() -> f64 {
+    40.0
+}
+fn d_one() -> f64 {
+    1.0
+}
+fn d_filter_iterations() -> u32 {
+    3
+}
+fn d_particle_radius() -> f64 {
+    1.0
+}
+fn d_obstacle_height() -> f64 {
+    3.0
+}
+fn d_fps() -> f64 {
+    25.0
+}
+
+impl Default for RenderSpec {
+    fn default() -> Self {
+        toml::from_str("").expect("render defaults")
+    }
 }

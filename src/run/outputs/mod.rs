@@ -3,6 +3,7 @@
 //! and one line in [`standard`].
 
 mod fields;
+mod frames;
 mod gauges;
 mod log;
 mod map;
@@ -10,6 +11,7 @@ mod max_depth;
 mod stats;
 
 pub use fields::DepthFields;
+pub use frames::{render_context, FrameOptions, Frames};
 pub use gauges::Gauges;
 pub use log::{say, LogLines};
 pub use map::DashboardFeed;
@@ -116,6 +118,9 @@ pub fn standard<'e, 'f: 'e>(
     }
     if scene.spec.output.max_depth {
         v.push(Box::new(MaxDepth::new(dir, scene)));
+    }
+    if let Some(f) = &opts.frames {
+        v.push(Box::new(Frames::create(dir, scene, opts.end_of(scene), f)?));
     }
     v.push(Box::new(DashboardFeed::new(dir, scene, events)));
     if opts.log {

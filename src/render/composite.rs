@@ -1,0 +1,72 @@
+//! The composite pass (`shaders/render/composite.wgsl`): paper eq 18 over the water, terrain
+//! or sky elsewhere, into the frame that is read back.
+
+use super::filter::{fullscreen_pipeline, record_fullscreen};
+use super::targets::{DepthImage, Targets, COLOUR_FORMAT};
+use crate::gpu::GpuContext;
+
+pub struct CompositePass {
+    pipeline: wgpu::RenderPipeline,
+    /// Bind groups reading the water depth from Raw, Ping and Pong.
+    reading: [wgpu::BindGroup; 3],
+    target: wgpu::TextureView,
+}
+
+impl CompositePass {
+    pub fn new(ctx: &GpuContext, uniform: &wgpu::Buffer, t: &Targets) -> CompositePass {
+        let pipeline = fullscreen_pipeline(
+            ctx,
+            "render/composite.wgsl",
+            "fs_composite",
+            COLOUR_FORMAT,
+            None,
+        );
+        let layout = pipeline.get_bind_group_layout(0);
+        let reading = [DepthImage::Raw, DepthImage::Ping, DepthImage::Pong].map(|src| {
+            let view = |v| wgpu::BindingResource::TextureView(v);
+            ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("composite"),
+                layout: &layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: uniform.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: view(&t.colour),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: view(t.depth_view(src)),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: view(&t.thickness),
+                    },
+                ],
+            })
+        });
+        CompositePass {
+            pipeline,
+            reading,
+            target: t.colour_out_view.clone(),
+        }
+    }
+
+    pub fn record(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        depth: DepthImage,
+        timestamps: Option<wgpu::RenderPassTimestampWrites>,
+    ) {
+        record_fullscreen(
+            enc,
+            "composite",
+            &self.pipeline,
+            &self.reading[depth as usize],
+            &self.target,
+            timestamps,
+        );
+    }
+}

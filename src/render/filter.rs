@@ -1,0 +1,204 @@
+//! The bilateral filter pass (`shaders/render/filter.wgsl`), iterated between a ping-pong pair
+//! so that the spheres' raw depth is kept. Also the fullscreen pipeline the composite shares.
+
+use super::targets::{DepthImage, Targets, WATER_DEPTH_FORMAT};
+use crate::gpu::GpuContext;
+
+/// A pipeline that runs `fragment` of `file` once per pixel (a fullscreen triangle); with no
+/// `layout`, the one its shader implies.
+pub(super) fn fullscreen_pipeline(
+    ctx: &GpuContext,
+    file: &str,
+    fragment: &str,
+    format: wgpu::TextureFormat,
+    layout: Option<&wgpu::PipelineLayout>,
+) -> wgpu::RenderPipeline {
+    let module = super::module(ctx, file);
+    ctx.device
+        .create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some(file),
+            layout,
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_fullscreen"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            primitive: Default::default(),
+            depth_stencil: None,
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some(fragment),
+                compilation_options: Default::default(),
+                targets: &[Some(format.into())],
+            }),
+            multiview_mask: None,
+            cache: None,
+        })
+}
+
+/// One fullscreen draw into `target`.
+pub(super) fn record_fullscreen(
+    enc: &mut wgpu::CommandEncoder,
+    label: &str,
+    pipeline: &wgpu::RenderPipeline,
+    group: &wgpu::BindGroup,
+    target: &wgpu::TextureView,
+    timestamps: Option<wgpu::RenderPassTimestampWrites>,
+) {
+    let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some(label),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view: target,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations {
+                load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                store: wgpu::StoreOp::Store,
+            },
+        })],
+        depth_stencil_attachment: None,
+        timestamp_writes: timestamps,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    });
+    pass.set_pipeline(pipeline);
+    pass.set_bind_group(0, group, &[]);
+    pass.draw(0..3, 0..1);
+}
+
+/// The filter step `k` (0-based) reads `from` and writes `to`.
+fn step(k: u32) -> (DepthImage, DepthImage) {
+    match k {
+        0 => (DepthImage::Raw, DepthImage::Ping),
+        k if k % 2 == 1 => (DepthImage::Ping, DepthImage::Pong),
+        _ => (DepthImage::Pong, DepthImage::Ping),
+    }
+}
+
+pub struct FilterPass {
+    /// The row and the column halves.
+    pipelines: [wgpu::RenderPipeline; 2],
+    /// Bind groups reading Raw, Ping and Pong.
+    reading: [wgpu::BindGroup; 3],
+    ping: wgpu::TextureView,
+    pong: wgpu::TextureView,
+}
+
+impl FilterPass {
+    pub fn new(ctx: &GpuContext, uniform: &wgpu::Buffer, t: &Targets) -> FilterPass {
+        // Both halves bind the same resources through one explicit layout.
+        let layout = ctx
+            .device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("filter"),
+                entries: &[
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 0,
+                        visibility: wgpu::ShaderStages::FRAGMENT,
+                        ty: wgpu::BindingType::Buffer {
+                            ty: wgpu::BufferBindingType::Uniform,
+                            has_dynamic_offset: false,
+                            min_binding_size: None,
+                        },
+                        count: None,
+                    },
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 1,
+                        visibility: wgpu::ShaderStages::FRAGMENT,
+                        ty: wgpu::BindingType::Texture {
+                            sample_type: wgpu::TextureSampleType::Uint,
+                            view_dimension: wgpu::TextureViewDimension::D2,
+                            multisampled: false,
+                        },
+                        count: None,
+                    },
+                ],
+            });
+        let pipeline_layout = ctx
+            .device
+            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("filter"),
+                bind_group_layouts: &[Some(&layout)],
+                immediate_size: 0,
+            });
+        let pipelines = ["fs_filter_x", "fs_filter_y"].map(|e| {
+            let l = Some(&pipeline_layout);
+            fullscreen_pipeline(ctx, "render/filter.wgsl", e, WATER_DEPTH_FORMAT, l)
+        });
+        let reading = [DepthImage::Raw, DepthImage::Ping, DepthImage::Pong].map(|src| {
+            ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("filter"),
+                layout: &layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: uniform.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::TextureView(t.depth_view(src)),
+                    },
+                ],
+            })
+        });
+        FilterPass {
+            pipelines,
+            reading,
+            ping: t.ping_view.clone(),
+            pong: t.pong_view.clone(),
+        }
+    }
+
+    /// Records `iterations` filter iterations (a row pass and a column pass each); returns the
+    /// image holding the result (the raw depth itself for none). With `stamps`, the device time
+    /// of all of them goes to the filter's pair of timestamps.
+    pub fn record(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        iterations: u32,
+        stamps: Option<&wgpu::QuerySet>,
+    ) -> DepthImage {
+        let mut result = DepthImage::Raw;
+        let k_filter = super::PASSES.iter().position(|p| *p == "filter").unwrap() as u32;
+        for k in 0..2 * iterations {
+            let (from, to) = step(k);
+            let (first, last) = (k == 0, k + 1 == 2 * iterations);
+            let timestamps =
+                stamps
+                    .filter(|_| first || last)
+                    .map(|q| wgpu::RenderPassTimestampWrites {
+                        query_set: q,
+                        beginning_of_pass_write_index: first.then_some(2 * k_filter),
+                        end_of_pass_write_index: last.then_some(2 * k_filter + 1),
+                    });
+            let group = &self.reading[from as usize];
+            let target = match to {
+                DepthImage::Ping => &self.ping,
+                _ => &self.pong,
+            };
+            let pipeline = &self.pipelines[k as usize % 2];
+            record_fullscreen(enc, "filter", pipeline, group, target, timestamps);
+            result = to;
+        }
+        result
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_filter_never_writes_the_image_it_reads_and_keeps_the_raw_depth() {
+        for k in 0..10 {
+            let (from, to) = step(k);
+            assert_ne!(from, to);
+            assert_ne!(to, DepthImage::Raw);
+            if k > 0 {
+                assert_eq!(from, step(k - 1).1);
+            }
+        }
+    }
+}

@@ -1,0 +1,250 @@
+//! Rendered frames (`freshet render`, `freshet run --frames`): at each output frame the
+//! particles are drawn offscreen and written to `frames/frame_%06d.png`; at the end,
+//! `render.json` (ms per pass) and, when asked, the video.
+
+use super::{Ending, Output, Sample};
+use crate::error::{Error, Result};
+use crate::gpu::GpuContext;
+use crate::render::frames::FrameWriter;
+use crate::render::video::{self, Assembled};
+use crate::render::{instances, RenderSettings, RenderedFrame, Renderer, PASSES};
+use crate::scene::Scene;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Debug, Clone)]
+pub struct FrameOptions {
+    pub settings: RenderSettings,
+    /// Assemble the frames into this video at the end (ffmpeg).
+    pub video: Option<PathBuf>,
+    /// Render only the frame at this simulated time (a still).
+    pub at: Option<f64>,
+    /// A progress bar on stderr (frames, frames/s, ETA).
+    pub progress: bool,
+}
+
+/// The render device, or the reason there is none (bad input: exit 2).
+pub fn render_context() -> Result<GpuContext> {
+    GpuContext::for_rendering()?.ok_or_else(|| {
+        Error::bad(
+            "rendering needs a GPU adapter and none was found (a software one will do: install \
+             mesa-vulkan-drivers for lavapipe); the solver alone runs without one: freshet run",
+        )
+    })
+}
+
+/// Time statistics of one pass over the frames (ms).
+#[derive(Debug, Clone, Default, Serialize)]
+struct PassStat {
+    frames: u64,
+    mean_ms: f64,
+    max_ms: f64,
+}
+
+impl PassStat {
+    fn add(&mut self, ms: f64) {
+        self.mean_ms = (self.mean_ms * self.frames as f64 + ms) / (self.frames + 1) as f64;
+        self.max_ms = self.max_ms.max(ms);
+        self.frames += 1;
+    }
+}
+
+#[derive(Serialize)]
+struct RenderReport<'a> {
+    adapter: String,
+    settings: &'a RenderSettings,
+    colour_range: Option<[f64; 2]>,
+    particle_radius_m: f64,
+    frames: u64,
+    /// Device time of each pass (timestamp queries; absent where the adapter has none).
+    passes_device_ms: Vec<(&'static str, PassStat)>,
+    /// Host wall time from a frame's snapshot to its submission (ms).
+    submit_ms: PassStat,
+    /// Frames per second of wall time over the whole run, simulation included.
+    frames_per_s: f64,
+    png_encode_ms: f64,
+    video: Option<String>,
+}
+
+pub struct Frames {
+    scene_end: f64,
+    opts: FrameOptions,
+    renderer: Renderer,
+    writer: FrameWriter,
+    run_dir: PathBuf,
+    frames_dir: PathBuf,
+    fps: f64,
+    /// The next frame's number (its file name).
+    next: u64,
+    written: u64,
+    passes: Vec<PassStat>,
+    submit: PassStat,
+    bar: Option<ProgressBar>,
+    started: Instant,
+}
+
+impl Frames {
+    pub fn create(dir: &Path, scene: &Scene, end: f64, opts: &FrameOptions) -> Result<Frames> {
+        let renderer = Renderer::new(render_context()?, scene, opts.settings.clone())?;
+        let frames_dir = dir.join("frames");
+        let threads = std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(2)
+            .clamp(1, 4);
+        let writer = FrameWriter::new(&frames_dir, threads)?;
+        let total = if opts.at.is_some() {
+            1
+        } else {
+            crate::run::targets(scene, end)
+                .iter()
+                .filter(|(_, field_only)| !field_only)
+                .count() as u64
+        };
+        let bar = opts.progress.then(|| {
+            let b = ProgressBar::new(total);
+            b.set_style(
+                ProgressStyle::with_template(
+                    "{spinner} {bar:40} {pos}/{len} frames  {per_sec}  ETA {eta}  {msg}",
+                )
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+            );
+            b
+        });
+        Ok(Frames {
+            scene_end: end,
+            opts: opts.clone(),
+            renderer,
+            writer,
+            run_dir: dir.to_path_buf(),
+            frames_dir,
+            fps: scene.spec.render.fps,
+            next: 0,
+            written: 0,
+            passes: vec![PassStat::default(); PASSES.len()],
+            submit: PassStat::default(),
+            bar,
+            started: Instant::now(),
+        })
+    }
+
+    fn take(&mut self, done: Vec<RenderedFrame>) -> Result<()> {
+        for mut f in done {
+            if let Some(range) = self.renderer.range() {
+                let by = self.opts.settings.colour_by;
+                crate::render::label::label_colour_bar(&mut f.rgba, f.width, f.height, by, range);
+            }
+            let ms = self.renderer.pass_ms(&f.ticks);
+            for (k, m) in ms.into_iter().enumerate() {
+                let particle_pass = (1..=3).contains(&k);
+                let skipped = (particle_pass && !f.water)
+                    || (PASSES[k] == "filter" && self.opts.settings.filter_iterations == 0);
+                if let (Some(m), false) = (m, skipped) {
+                    self.passes[k].add(m);
+                }
+            }
+            self.writer.write(f.index, f)?;
+            self.written += 1;
+            if let Some(b) = &self.bar {
+                b.inc(1);
+            }
+        }
+        Ok(())
+    }
+
+    fn report(&self, video: Option<String>, png_ms: f64) -> Result<()> {
+        let r = RenderReport {
+            adapter: self.renderer.adapter(),
+            settings: &self.opts.settings,
+            colour_range: self.renderer.range(),
+            particle_radius_m: self.renderer.radius(),
+            frames: self.written,
+            passes_device_ms: PASSES
+                .iter()
+                .zip(&self.passes)
+                .filter(|(_, s)| s.frames > 0)
+                .map(|(n, s)| (*n, s.clone()))
+                .collect(),
+            submit_ms: self.submit.clone(),
+            frames_per_s: self.written as f64 / self.started.elapsed().as_secs_f64().max(1e-9),
+            png_encode_ms: png_ms,
+            video,
+        };
+        let json =
+            serde_json::to_vec_pretty(&r).map_err(|e| Error::run(format!("render.json: {e}")))?;
+        crate::report::write_atomic(&self.run_dir.join("render.json"), &json)
+    }
+}
+
+impl Output for Frames {
+    fn name(&self) -> &'static str {
+        "frames"
+    }
+
+    fn frame(&mut self, at: &Sample) -> Result<()> {
+        if at.stats.is_none() {
+            return Ok(());
+        }
+        if let Some(t) = self.opts.at {
+            if (at.t - t).abs() > 1e-9 * t.abs().max(1.0) {
+                return Ok(());
+            }
+        }
+        let start = Instant::now();
+        let water = instances(at.scene, &at.backend.snapshot()?);
+        let f = if self.scene_end > 0.0 {
+            at.t / self.scene_end
+        } else {
+            0.0
+        };
+        self.renderer.submit(self.next, &water, f)?;
+        self.submit.add(start.elapsed().as_secs_f64() * 1e3);
+        self.next += 1;
+        let done = self.renderer.poll(false)?;
+        self.take(done)
+    }
+
+    fn finish(&mut self, _end: &Ending) -> Result<()> {
+        let done = self.renderer.poll(true)?;
+        self.take(done)?;
+        let png_ms = self.writer.finish()?;
+        if let Some(b) = &self.bar {
+            b.finish();
+        }
+        let video = match &self.opts.video {
+            Some(v) if self.written > 0 => {
+                Some(match video::assemble(&self.frames_dir, self.fps, v)? {
+                    Assembled::Written => {
+                        super::say(&format!("video: {}", v.display()))?;
+                        v.display().to_string()
+                    }
+                    Assembled::NoFfmpeg(cmd) => {
+                        super::say(&format!(
+                            "ffmpeg is not installed; to assemble the video run:\n  {cmd}"
+                        ))?;
+                        format!("not written (no ffmpeg): {cmd}")
+                    }
+                })
+            }
+            _ => None,
+        };
+        self.report(video, png_ms)
+    }
+
+    fn save(&self) -> Vec<u8> {
+        self.next.to_le_bytes().to_vec()
+    }
+
+    fn check(&self, bytes: &[u8]) -> Result<()> {
+        <[u8; 8]>::try_from(bytes)
+            .map(|_| ())
+            .map_err(|_| Error::bad("checkpoint: the frames section is not a frame number"))
+    }
+
+    fn restore(&mut self, bytes: &[u8]) -> Result<()> {
+        self.check(bytes)?;
+        self.next = u64::from_le_bytes(bytes.try_into().unwrap_or_default());
+        Ok(())
+    }
+}
