@@ -74,6 +74,12 @@ pub struct RenderArgs {
     /// Bilateral filter iterations [default: the scene's render.filter_iterations, 3].
     #[arg(long)]
     pub filter_iterations: Option<u32>,
+    /// How water is drawn: the particles (SSFR), or a mesh of the depth field to compare.
+    #[arg(long, value_enum, default_value = "particles")]
+    pub water: crate::render::WaterKind,
+    /// The depth filter.
+    #[arg(long, value_enum, default_value = "bilateral")]
+    pub filter: crate::render::FilterKind,
     /// Colour the water by a field, with a colour bar.
     #[arg(long, value_enum, default_value = "water")]
     pub colour_by: crate::render::ColourBy,

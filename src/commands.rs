@@ -122,6 +122,8 @@ fn cmd_render(r: RenderArgs) -> Result<()> {
         settings.filter_iterations = k;
     }
     settings.colour_by = r.colour_by;
+    settings.filter = r.filter;
+    settings.water = r.water;
     if let Some(v) = &r.range {
         if v.len() != 2 || !(v[0].is_finite() && v[1].is_finite() && v[1] > v[0]) {
             return Err(Error::bad(format!(

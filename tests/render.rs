@@ -4,7 +4,7 @@
 
 use freshet::gpu::GpuContext;
 use freshet::render::camera::Camera;
-use freshet::render::{Instance, RenderSettings, Renderer};
+use freshet::render::{FilterKind, Instance, RenderSettings, Renderer};
 use freshet::scene::Scene;
 use glam::{DVec3, Vec4Swizzles};
 use std::path::{Path, PathBuf};
@@ -81,7 +81,7 @@ fn a_scene_without_water_renders_terrain_and_sky_bit_identically_twice() {
     let a = r.render(&[], 0.0).unwrap();
     let b = r.render(&[], 0.0).unwrap();
     assert_eq!(a.rgba, b.rgba, "two renders of the same state differ");
-    assert!(!a.water);
+    assert!(!a.water());
     // Not a blank image: the sky at the top corner, the terrain in the middle, and they differ.
     let px = |x: u32, y: u32| &a.rgba[4 * (y * 320 + x) as usize..][..4];
     assert_ne!(
@@ -133,7 +133,7 @@ fn one_particle_has_the_analytic_sphere_depth() {
         extra: [0.0, 1.0, radius as f32, 0.0],
     };
     let frame = r.render(&[one], 0.0).unwrap();
-    assert!(frame.water);
+    assert!(frame.water());
     let depth = r.depth_image(false).unwrap();
     let (mut hits, mut worst) = (0, 0.0f64);
     for y in 0..h {
@@ -163,11 +163,18 @@ fn one_particle_has_the_analytic_sphere_depth() {
 }
 
 #[test]
-fn the_filter_keeps_planes_never_fills_empty_pixels_and_zero_iterations_is_the_identity() {
-    let Some(ctx) = context() else { return };
-    let s = scene(DRY);
+fn the_filters_keep_planes_never_fill_empty_pixels_and_zero_iterations_is_the_identity() {
+    for kind in [FilterKind::Bilateral, FilterKind::NarrowRange] {
+        let Some(ctx) = context() else { return };
+        let s = scene(DRY);
+        let mut settings = RenderSettings::for_scene(&s, 96, 64);
+        settings.filter = kind;
+        filter_invariants(Renderer::new(ctx, &s, settings).unwrap());
+    }
+}
+
+fn filter_invariants(mut r: Renderer) {
     let (w, h) = (96u32, 64u32);
-    let mut r = renderer(ctx, &s, w, h, 3);
     let idx = |x: u32, y: u32| (y * w + x) as usize;
     // A plane facing the camera, inside a disc, empty outside it.
     let mut flat = vec![0.0f32; (w * h) as usize];
@@ -318,8 +325,45 @@ fn golden_images_of_dry_terrain_and_of_a_pool_match() {
     let dry = r.render(&[], 0.0).unwrap();
     check_golden("dry_terrain", 320, 180, &dry.rgba);
     let wet = r.render(&pool(&s), 0.0).unwrap();
-    assert!(wet.water);
+    assert!(wet.water());
     check_golden("pool", 320, 180, &wet.rgba);
     // The water changed the picture where the pool is, not elsewhere.
     assert!(dssim(320, 180, &dry.rgba, &wet.rgba) > GOLDEN_DSSIM);
+}
+
+#[test]
+fn the_mesh_mode_draws_the_wet_part_of_a_depth_field_and_nothing_for_a_dry_one() {
+    use freshet::render::{Water, WaterMesh};
+    let Some(ctx) = context() else { return };
+    let s = scene(DRY);
+    let mut r = renderer(ctx, &s, 160, 90, 0);
+    let grid = WaterMesh::grid(&s);
+    let n = grid.nx * grid.ny;
+    let speed = vec![0.5; n];
+    // Dry everywhere: no water pass, no water pixel.
+    let dry = WaterMesh::new(&s, &grid, &vec![0.0; n], &speed);
+    assert!(dry.indices.is_empty());
+    r.submit(0, Water::Mesh(&dry), 0.0).unwrap();
+    let f = r.poll(true).unwrap().pop().unwrap();
+    assert!(!f.water());
+    assert!(r.depth_image(false).unwrap().iter().all(|&d| d == 0.0));
+    // A lake 3 m above the ground on the west half: water pixels, at view depths inside the
+    // camera's range.
+    let depth: Vec<f64> = (0..n)
+        .map(|k| {
+            if (k % grid.nx) < grid.nx / 2 {
+                3.0
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let lake = WaterMesh::new(&s, &grid, &depth, &speed);
+    r.submit(1, Water::Mesh(&lake), 0.0).unwrap();
+    let f = r.poll(true).unwrap().pop().unwrap();
+    assert!(f.water());
+    let d = r.depth_image(false).unwrap();
+    let wet = d.iter().filter(|&&v| v > 0.0).count();
+    assert!(wet > 160 * 90 / 10, "only {wet} water pixels");
+    assert!(d.iter().all(|&v| v == 0.0 || (v > 1.0 && v < 500.0)));
 }

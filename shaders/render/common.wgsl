@@ -15,7 +15,8 @@ struct View {
     colour: vec4<f32>,
     // Direction to the sun (local coordinates), w unused.
     sun: vec4<f32>,
-    // The terrain's width and height (m): water is drawn over the terrain only.
+    // The terrain's width and height (m): water is drawn over the terrain only; the depth
+    // filter (0 bilateral, 1 narrow-range); w unused.
     domain: vec4<f32>,
 };
 

@@ -49,15 +49,17 @@ fn world_dir(v: vec3<f32>) -> vec3<f32> {
 }
 
 // The difference towards the neighbour on the side where the depth changes least (a
-// one-sided difference at silhouettes, where the other side is empty or far).
+// one-sided difference at silhouettes, where the other side is empty or far); zero when both
+// sides jump by more than a surface would (a sliver of water against the terrain).
 fn side(c: vec2<i32>, step: vec2<i32>, p: vec3<f32>, d0: f32) -> vec3<f32> {
+    let jump = 2.0 * V.water.x + 8.0 * d0 / V.water.w;
     let size = vec2<i32>(textureDimensions(depth));
     let qa = clamp(c + step, vec2<i32>(0), size - 1);
     let qb = clamp(c - step, vec2<i32>(0), size - 1);
     let da = depth_at(qa);
     let db = depth_at(qb);
-    let fa = select(1e30, abs(da - d0), da > 0.0 && any(qa != c));
-    let fb = select(1e30, abs(db - d0), db > 0.0 && any(qb != c));
+    let fa = select(1e30, abs(da - d0), da > 0.0 && any(qa != c) && abs(da - d0) < jump);
+    let fb = select(1e30, abs(db - d0), db > 0.0 && any(qb != c) && abs(db - d0) < jump);
     if (fa >= 1e30 && fb >= 1e30) {
         return vec3<f32>(0.0);
     }
@@ -105,7 +107,8 @@ fn fs_composite(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     let ty = side(c, vec2<i32>(0, 1), p, d);
     var n = normalize(cross(ty, tx));
     if (any(n != n) || length(tx) == 0.0 || length(ty) == 0.0) {
-        n = normalize(-p);
+        // No surface around the pixel to take a normal from: shallow water is level.
+        n = normalize((V.view * vec4<f32>(0.0, 0.0, 1.0, 0.0)).xyz);
     }
     let v = normalize(-p);
     if (dot(n, v) < 0.0) {

@@ -1,5 +1,5 @@
-// Bilateral filter of the particle depth (paper §3.1, iterated, separated into a row pass and a
-// column pass): a Gaussian in screen space
+// Depth filter of the particles (paper §3.1, iterated, separated into a row pass and a column
+// pass). Bilateral: a Gaussian in screen space
 // whose width is a fixed world radius projected at the pixel's depth, times a Gaussian in
 // depth that keeps silhouettes sharp. Empty pixels (depth 0) are neither read nor written: the
 // water's outline never grows. The weights are symmetric, so a plane is left as it is.
@@ -27,6 +27,8 @@ fn filter_along(p: vec4<f32>, axis: vec2<i32>) -> u32 {
     let n = min(i32(ceil(2.0 * sigma)), MAX_RADIUS);
     let inv_s = 1.0 / (2.0 * sigma * sigma);
     let inv_r = 1.0 / (2.0 * V.water.z * V.water.z);
+    let narrow = V.domain.z > 0.5;
+    let range = V.water.z;
     var sum = 0.0;
     var wsum = 0.0;
     for (var k = -n; k <= n; k++) {
@@ -38,8 +40,20 @@ fn filter_along(p: vec4<f32>, axis: vec2<i32>) -> u32 {
         if (d <= 0.0) {
             continue;
         }
-        let dd = d - d0;
-        let w = exp(-f32(k * k) * inv_s - dd * dd * inv_r);
+        var dd = d - d0;
+        var w: f32;
+        if (narrow) {
+            // Narrow-range (Truong & Yuksel 2018): a sample in front of the range is another
+            // surface and is left out; one behind it is clamped to the range's far end, so a
+            // silhouette is rounded off rather than pulled back.
+            if (dd < -range) {
+                continue;
+            }
+            dd = min(dd, range);
+            w = exp(-f32(k * k) * inv_s);
+        } else {
+            w = exp(-f32(k * k) * inv_s - dd * dd * inv_r);
+        }
         // Offsets from the centre's depth: a plane facing the camera comes out exact, and far
         // from the eye the sum keeps the precision of the depth differences.
         sum += w * dd;

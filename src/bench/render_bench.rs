@@ -4,7 +4,7 @@
 use crate::backend::Backend;
 use crate::cpu::CpuBackend;
 use crate::error::Result;
-use crate::render::{instances, RenderSettings, Renderer, PASSES};
+use crate::render::{instances, RenderSettings, Renderer, Water, PASSES};
 use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
@@ -39,14 +39,14 @@ pub fn run_one(n: u64, width: u32, height: u32, frames: u32) -> Result<RenderRow
     let start = Instant::now();
     for _ in 0..frames {
         let f = r.render(&water, 0.0)?;
-        for (k, ms) in r.pass_ms(&f.ticks).into_iter().enumerate() {
+        for (k, ms) in r.pass_ms(&f).into_iter().enumerate() {
             sums[k] += ms.unwrap_or(0.0);
         }
     }
     let frame_ms = start.elapsed().as_secs_f64() * 1e3 / frames as f64;
     let start = Instant::now();
     for k in 0..frames {
-        r.submit(k as u64, &water, 0.0)?;
+        r.submit(k as u64, Water::Particles(&water), 0.0)?;
         r.poll(false)?;
     }
     r.poll(true)?;

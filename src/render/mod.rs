@@ -19,6 +19,7 @@ mod targets;
 mod terrain;
 mod thickness;
 pub mod video;
+pub mod water_mesh;
 
 use crate::backend::Snapshot;
 use crate::error::{Error, Result};
@@ -30,9 +31,10 @@ use readback::Readback;
 pub use readback::RenderedFrame;
 use serde::Serialize;
 use targets::Targets;
+pub use water_mesh::WaterMesh;
 
 /// The render passes' WGSL files; each is compiled after `common.wgsl`.
-const SHADERS: [(&str, &str); 5] = [
+const SHADERS: [(&str, &str); 6] = [
     (
         "render/terrain.wgsl",
         include_str!("../../shaders/render/terrain.wgsl"),
@@ -52,6 +54,10 @@ const SHADERS: [(&str, &str); 5] = [
     (
         "render/composite.wgsl",
         include_str!("../../shaders/render/composite.wgsl"),
+    ),
+    (
+        "render/water_mesh.wgsl",
+        include_str!("../../shaders/render/water_mesh.wgsl"),
     ),
 ];
 const COMMON: &str = include_str!("../../shaders/render/common.wgsl");
@@ -77,6 +83,17 @@ fn module(ctx: &GpuContext, file: &str) -> wgpu::ShaderModule {
         })
 }
 
+/// How the particle depth is smoothed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum FilterKind {
+    /// The paper's bilateral filter: Gaussian in space and in depth.
+    Bilateral,
+    /// Truong & Yuksel's narrow-range filter: Gaussian in space over samples within a depth
+    /// range (nearer ones left out, farther ones clamped to it).
+    NarrowRange,
+}
+
 /// What colours the water.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
@@ -95,6 +112,8 @@ pub struct RenderSettings {
     pub width: u32,
     pub height: u32,
     pub filter_iterations: u32,
+    pub filter: FilterKind,
+    pub water: WaterKind,
     pub colour_by: ColourBy,
     /// The colour map's range; None: from the first frame with water (then fixed, so that
     /// frames compare).
@@ -107,6 +126,8 @@ impl RenderSettings {
             width,
             height,
             filter_iterations: scene.spec.render.filter_iterations,
+            filter: FilterKind::Bilateral,
+            water: WaterKind::Particles,
             colour_by: ColourBy::Water,
             range: None,
         }
@@ -214,13 +235,52 @@ fn timestamps(ctx: &GpuContext) -> Option<(wgpu::QuerySet, wgpu::Buffer)> {
     ))
 }
 
-/// The bilateral filter's spatial radius in sphere radii (its range sigma is twice that, so
-/// that a surface seen at a glancing angle is still smoothed, while water in front of water
-/// further away keeps its edge).
+/// The depth filter's spatial radius in particle radii; its depth scale (the bilateral range
+/// sigma, the narrow-range half-width) is one radius: wider, and water seen edge-on in front
+/// of water further back is pulled into streaks.
 const FILTER_RADIUS: f64 = 3.0;
 
 /// Names of the passes, in the order they run, as `render.json` reports them.
-pub const PASSES: [&str; 5] = ["terrain", "thickness", "spheres", "filter", "composite"];
+pub const PASSES: [&str; 6] = [
+    "terrain",
+    "thickness",
+    "spheres",
+    "water_mesh",
+    "filter",
+    "composite",
+];
+
+fn pass_index(name: &str) -> u32 {
+    PASSES
+        .iter()
+        .position(|p| *p == name)
+        .unwrap_or_else(|| panic!("no render pass {name}")) as u32
+}
+
+/// What a frame draws as water.
+#[derive(Debug, Clone, Copy)]
+pub enum Water<'a> {
+    /// Particles as impostors (the paper's SSFR).
+    Particles(&'a [Instance]),
+    /// The depth field as a mesh (the comparison mode).
+    Mesh(&'a WaterMesh),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Drawn {
+    Particles,
+    Mesh,
+}
+
+/// How water is drawn (`--water`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum WaterKind {
+    /// Screen-space fluid rendering of the particles.
+    Particles,
+    /// A heightfield mesh of the depth field (one node per particle spacing).
+    Mesh,
+}
 
 /// The passes and their targets for frames of one size of one scene.
 pub struct Renderer {
@@ -236,6 +296,7 @@ pub struct Renderer {
     thickness: thickness::ThicknessPass,
     filter: filter::FilterPass,
     composite: composite::CompositePass,
+    water_mesh: water_mesh::WaterMeshPass,
     water: Option<(wgpu::Buffer, u32)>,
     readback: Readback,
     stamps: Option<(wgpu::QuerySet, wgpu::Buffer)>,
@@ -254,27 +315,42 @@ impl Renderer {
         let mesh = mesh::scene_mesh(scene, r.exaggeration, r.obstacle_height);
         let rig = CameraRig::for_scene(scene, settings.width as f64 / settings.height as f64);
         let radius = scene.spacing * r.particle_radius;
-        let (uniform, targets, terrain, spheres, thickness, filter, composite, stamps, readback) =
-            ctx.checked("building the render passes", || {
-                let uniform = ctx.device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("render view"),
-                    size: std::mem::size_of::<ViewUniform>() as u64,
-                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                });
-                let targets = Targets::new(&ctx, settings.width, settings.height);
-                let terrain = terrain::TerrainPass::new(&ctx, &uniform, &mesh);
-                let spheres = spheres::SpherePass::new(&ctx, &uniform);
-                let thickness = thickness::ThicknessPass::new(&ctx, &uniform);
-                let filter = filter::FilterPass::new(&ctx, &uniform, &targets);
-                let composite = composite::CompositePass::new(&ctx, &uniform, &targets);
-                let stamps = timestamps(&ctx);
-                let readback = Readback::new(&ctx, settings.width, settings.height);
-                (
-                    uniform, targets, terrain, spheres, thickness, filter, composite, stamps,
-                    readback,
-                )
-            })?;
+        let (
+            uniform,
+            targets,
+            [terrain],
+            (spheres, thickness, water_mesh),
+            filter,
+            composite,
+            stamps,
+            readback,
+        ) = ctx.checked("building the render passes", || {
+            let uniform = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("render view"),
+                size: std::mem::size_of::<ViewUniform>() as u64,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            let targets = Targets::new(&ctx, settings.width, settings.height);
+            let terrain = terrain::TerrainPass::new(&ctx, &uniform, &mesh);
+            let spheres = spheres::SpherePass::new(&ctx, &uniform);
+            let thickness = thickness::ThicknessPass::new(&ctx, &uniform);
+            let filter = filter::FilterPass::new(&ctx, &uniform, &targets);
+            let composite = composite::CompositePass::new(&ctx, &uniform, &targets);
+            let water_mesh = water_mesh::WaterMeshPass::new(&ctx, &uniform);
+            let stamps = timestamps(&ctx);
+            let readback = Readback::new(&ctx, settings.width, settings.height);
+            (
+                uniform,
+                targets,
+                [terrain],
+                (spheres, thickness, water_mesh),
+                filter,
+                composite,
+                stamps,
+                readback,
+            )
+        })?;
         Ok(Renderer {
             rig,
             radius,
@@ -286,6 +362,7 @@ impl Renderer {
             thickness,
             filter,
             composite,
+            water_mesh,
             water: None,
             readback,
             stamps,
@@ -325,15 +402,6 @@ impl Renderer {
         self.radius
     }
 
-    fn automatic_range(&self, water: &[Instance]) -> [f64; 2] {
-        let pick = |i: &Instance| match self.settings.colour_by {
-            ColourBy::Speed => i.extra[0] as f64,
-            _ => i.centre[3] as f64,
-        };
-        let hi = water.iter().map(pick).fold(0.0, f64::max);
-        [0.0, if hi > 0.0 { hi } else { 1.0 }]
-    }
-
     fn write_uniform(&self, camera: &Camera) {
         let s = &self.settings;
         let view = camera.view();
@@ -358,7 +426,7 @@ impl Renderer {
             water: [
                 self.radius as f32,
                 (FILTER_RADIUS * self.radius) as f32,
-                (2.0 * FILTER_RADIUS * self.radius) as f32,
+                self.radius as f32,
                 camera.focal_px(s.height) as f32,
             ],
             colour: [
@@ -368,7 +436,15 @@ impl Renderer {
                 self.attenuation.unwrap_or(1.0) as f32,
             ],
             sun: self.sun.as_vec3().extend(0.0).to_array(),
-            domain: [self.domain[0] as f32, self.domain[1] as f32, 0.0, 0.0],
+            domain: [
+                self.domain[0] as f32,
+                self.domain[1] as f32,
+                match s.filter {
+                    FilterKind::Bilateral => 0.0,
+                    FilterKind::NarrowRange => 1.0,
+                },
+                0.0,
+            ],
         };
         self.ctx
             .queue
@@ -397,55 +473,97 @@ impl Renderer {
         }
     }
 
-    /// Records and submits frame `index` of `water` with the camera of fraction `f` of the
-    /// run; the image arrives later from [`Renderer::poll`]. Blocks only while every staging
-    /// buffer of the ring is still in flight.
-    pub fn submit(&mut self, index: u64, water: &[Instance], f: f64) -> Result<()> {
-        if self.range.is_none() && self.settings.colour_by != ColourBy::Water && !water.is_empty() {
-            self.range = Some(self.automatic_range(water));
+    /// Fixes the colour range and the attenuation from the first frame with water, from its
+    /// (depth, speed) values.
+    fn calibrate(&mut self, values: impl Iterator<Item = (f32, f32)>) {
+        if self.range.is_some() && self.attenuation.is_some() {
+            return;
         }
-        if self.attenuation.is_none() && !water.is_empty() {
-            let mut d: Vec<f32> = water.iter().map(|i| i.centre[3]).collect();
-            let mid = d.len() / 2;
-            let median = *d.select_nth_unstable_by(mid, f32::total_cmp).1 as f64;
+        let (mut depths, mut hi) = (Vec::new(), 0.0f64);
+        for (d, v) in values {
+            depths.push(d);
+            hi = hi.max(match self.settings.colour_by {
+                ColourBy::Speed => v as f64,
+                _ => d as f64,
+            });
+        }
+        if depths.is_empty() {
+            return;
+        }
+        if self.range.is_none() && self.settings.colour_by != ColourBy::Water {
+            self.range = Some([0.0, if hi > 0.0 { hi } else { 1.0 }]);
+        }
+        if self.attenuation.is_none() {
+            let mid = depths.len() / 2;
+            let median = *depths.select_nth_unstable_by(mid, f32::total_cmp).1 as f64;
             self.attenuation = Some(1.1 / median.max(1e-6));
         }
+    }
+
+    /// Records and submits frame `index` of `water` with the camera of fraction `f` of the
+    /// run; the image arrives later from [`Renderer::poll`]. Blocks only while every staging
+    /// buffer of the ring is still in flight. Only the passes the frame needs run: none for
+    /// the water when there is none.
+    pub fn submit(&mut self, index: u64, water: Water, f: f64) -> Result<()> {
+        let drawn = match water {
+            Water::Particles(p) => {
+                self.calibrate(p.iter().map(|i| (i.centre[3], i.extra[0])));
+                self.upload_water(p);
+                (!p.is_empty()).then_some(Drawn::Particles)
+            }
+            Water::Mesh(m) => {
+                let wet = m.indices.iter().map(|&k| m.vertices[k as usize].field);
+                self.calibrate(wet.map(|f| (f[0], f[1])));
+                self.water_mesh.upload(&self.ctx, m).then_some(Drawn::Mesh)
+            }
+        };
         let camera = self.rig.at(f);
         self.write_uniform(&camera);
-        self.upload_water(water);
         let slot = self.readback.free_slot(&self.ctx)?;
         let ctx = &self.ctx;
         let stamps = self.stamps.as_ref().map(|(q, _)| q);
-        let water = self.water.as_ref().filter(|(_, n)| *n > 0);
+        let particles = self.water.as_ref();
+        let iterations = self.settings.filter_iterations;
+        let mut ran = vec!["terrain", "composite"];
         let filtered = ctx.checked("recording a frame", || {
             let mut enc = ctx
                 .device
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                     label: Some("frame"),
                 });
-            let times = |k: usize| {
+            let times = |name: &str| {
+                let k = pass_index(name);
                 stamps.map(|q| wgpu::RenderPassTimestampWrites {
                     query_set: q,
-                    beginning_of_pass_write_index: Some(2 * k as u32),
-                    end_of_pass_write_index: Some(2 * k as u32 + 1),
+                    beginning_of_pass_write_index: Some(2 * k),
+                    end_of_pass_write_index: Some(2 * k + 1),
                 })
             };
-            self.terrain.record(&mut enc, &self.targets, times(0));
-            let filtered = match water {
-                Some((buf, n)) => {
+            self.terrain
+                .record(&mut enc, &self.targets, times("terrain"));
+            match (drawn, particles) {
+                (Some(Drawn::Particles), Some((buf, n))) => {
                     self.thickness
-                        .record(&mut enc, &self.targets, buf, *n, times(1));
+                        .record(&mut enc, &self.targets, buf, *n, times("thickness"));
                     self.spheres
-                        .record(&mut enc, &self.targets, buf, *n, times(2));
-                    self.filter
-                        .record(&mut enc, self.settings.filter_iterations, stamps)
+                        .record(&mut enc, &self.targets, buf, *n, times("spheres"));
+                    ran.extend(["thickness", "spheres"]);
                 }
-                None => {
-                    self.targets.clear_water(&mut enc);
-                    targets::DepthImage::Raw
+                (Some(Drawn::Mesh), _) => {
+                    self.water_mesh
+                        .record(&mut enc, &self.targets, times("water_mesh"));
+                    ran.push("water_mesh");
                 }
+                _ => self.targets.clear_water(&mut enc),
+            }
+            let filtered = if drawn.is_some() && iterations > 0 {
+                ran.push("filter");
+                self.filter.record(&mut enc, iterations, stamps)
+            } else {
+                targets::DepthImage::Raw
             };
-            self.composite.record(&mut enc, filtered, times(4));
+            self.composite
+                .record(&mut enc, filtered, times("composite"));
             if let Some((q, resolved)) = &self.stamps {
                 enc.resolve_query_set(q, 0..2 * PASSES.len() as u32, resolved, 0);
             }
@@ -458,7 +576,8 @@ impl Renderer {
             ctx.queue.submit([enc.finish()]);
             filtered
         })?;
-        self.readback.sent(slot, index, water.is_some(), filtered);
+        let mask = ran.iter().fold(0u32, |m, p| m | 1 << pass_index(p));
+        self.readback.sent(slot, index, mask, filtered);
         Ok(())
     }
 
@@ -467,10 +586,10 @@ impl Renderer {
         self.readback.poll(&self.ctx, wait)
     }
 
-    /// Renders one frame and waits for it (tests, `--at`).
+    /// Renders one frame of particles and waits for it (tests, benches).
     pub fn render(&mut self, water: &[Instance], f: f64) -> Result<RenderedFrame> {
         let mut earlier = self.poll(true)?;
-        self.submit(u64::MAX, water, f)?;
+        self.submit(u64::MAX, Water::Particles(water), f)?;
         let mut done = self.poll(true)?;
         earlier.append(&mut done);
         earlier
@@ -510,12 +629,16 @@ impl Renderer {
         self.targets.read_depth(&self.ctx, which)
     }
 
-    /// Milliseconds per pass of a frame from its resolved timestamps.
-    pub fn pass_ms(&self, ticks: &[u64]) -> Vec<Option<f64>> {
+    /// Milliseconds per pass of a frame from its resolved timestamps (None for a pass that
+    /// did not run, or without timestamps).
+    pub fn pass_ms(&self, frame: &RenderedFrame) -> Vec<Option<f64>> {
         let period = self.ctx.queue.get_timestamp_period() as f64;
+        let ticks = &frame.ticks;
         (0..PASSES.len())
             .map(|k| match (ticks.get(2 * k), ticks.get(2 * k + 1)) {
-                (Some(&a), Some(&b)) if b > a && a > 0 => Some((b - a) as f64 * period * 1e-6),
+                (Some(&a), Some(&b)) if frame.ran & (1 << k) != 0 && b >= a => {
+                    Some((b - a) as f64 * period * 1e-6)
+                }
                 _ => None,
             })
             .collect()

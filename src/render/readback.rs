@@ -22,8 +22,17 @@ pub struct RenderedFrame {
     pub rgba: Vec<u8>,
     /// The passes' begin and end timestamps (empty without timestamp queries).
     pub ticks: Vec<u64>,
-    /// Whether the particle passes ran (there was water).
-    pub water: bool,
+    /// Bit k set: pass `PASSES[k]` ran.
+    pub ran: u32,
+}
+
+impl RenderedFrame {
+    /// Whether water was drawn (a particle or a mesh pass ran).
+    pub fn water(&self) -> bool {
+        ["thickness", "spheres", "water_mesh"]
+            .iter()
+            .any(|p| self.ran & (1 << super::pass_index(p)) != 0)
+    }
 }
 
 const MAPPED: u8 = 1;
@@ -35,7 +44,7 @@ enum State {
     Recorded,
     InFlight {
         index: u64,
-        water: bool,
+        ran: u32,
         mapped: Arc<AtomicU8>,
     },
 }
@@ -141,7 +150,7 @@ impl Readback {
     }
 
     /// Slot `k` was submitted: map it, to come back from [`Readback::poll`].
-    pub fn sent(&mut self, k: usize, index: u64, water: bool, filtered: DepthImage) {
+    pub fn sent(&mut self, k: usize, index: u64, ran: u32, filtered: DepthImage) {
         let mapped = Arc::new(AtomicU8::new(0));
         let flag = mapped.clone();
         self.slots[k]
@@ -150,11 +159,7 @@ impl Readback {
             .map_async(wgpu::MapMode::Read, move |r| {
                 flag.store(if r.is_ok() { MAPPED } else { FAILED }, Ordering::Release);
             });
-        self.slots[k].state = State::InFlight {
-            index,
-            water,
-            mapped,
-        };
+        self.slots[k].state = State::InFlight { index, ran, mapped };
         self.order.push_back(k);
         self.last_filtered = filtered;
     }
@@ -188,7 +193,7 @@ impl Readback {
         while let Some(&k) = self.order.front() {
             let State::InFlight {
                 index,
-                water,
+                ran,
                 ref mapped,
             } = self.slots[k].state
             else {
@@ -226,7 +231,7 @@ impl Readback {
                     height: self.height,
                     rgba,
                     ticks,
-                    water,
+                    ran,
                 }
             };
             slot.buffer.unmap();

@@ -7,7 +7,9 @@ use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
 use crate::render::frames::FrameWriter;
 use crate::render::video::{self, Assembled};
-use crate::render::{instances, RenderSettings, RenderedFrame, Renderer, PASSES};
+use crate::render::{
+    instances, RenderSettings, RenderedFrame, Renderer, Water, WaterKind, WaterMesh, PASSES,
+};
 use crate::scene::Scene;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
@@ -135,13 +137,9 @@ impl Frames {
                 let by = self.opts.settings.colour_by;
                 crate::render::label::label_colour_bar(&mut f.rgba, f.width, f.height, by, range);
             }
-            let ms = self.renderer.pass_ms(&f.ticks);
-            for (k, m) in ms.into_iter().enumerate() {
-                let particle_pass = (1..=3).contains(&k);
-                let skipped = (particle_pass && !f.water)
-                    || (PASSES[k] == "filter" && self.opts.settings.filter_iterations == 0);
-                if let (Some(m), false) = (m, skipped) {
-                    self.passes[k].add(m);
+            for (k, ms) in self.renderer.pass_ms(&f).into_iter().enumerate() {
+                if let Some(ms) = ms {
+                    self.passes[k].add(ms);
                 }
             }
             self.writer.write(f.index, f)?;
@@ -192,13 +190,25 @@ impl Output for Frames {
             }
         }
         let start = Instant::now();
-        let water = instances(at.scene, &at.backend.snapshot()?);
         let f = if self.scene_end > 0.0 {
             at.t / self.scene_end
         } else {
             0.0
         };
-        self.renderer.submit(self.next, &water, f)?;
+        match self.opts.settings.water {
+            WaterKind::Particles => {
+                let water = instances(at.scene, &at.backend.snapshot()?);
+                self.renderer
+                    .submit(self.next, Water::Particles(&water), f)?;
+            }
+            WaterKind::Mesh => {
+                let grid = WaterMesh::grid(at.scene);
+                let depth = at.backend.depth_field(&grid)?;
+                let speed = at.backend.speed_field(&grid)?;
+                let mesh = WaterMesh::new(at.scene, &grid, &depth, &speed);
+                self.renderer.submit(self.next, Water::Mesh(&mesh), f)?;
+            }
+        }
         self.submit.add(start.elapsed().as_secs_f64() * 1e3);
         self.next += 1;
         let done = self.renderer.poll(false)?;
