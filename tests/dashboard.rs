@@ -73,6 +73,7 @@ fn fixed_app() -> App {
             stats: stats.clone(),
             steps_per_s: *sps,
             wall_s: k as f64 * 0.5,
+            render_fps: Some(2.5),
             map,
         }))));
     }

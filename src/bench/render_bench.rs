@@ -35,12 +35,14 @@ pub fn run_one(n: u64, width: u32, height: u32, frames: u32) -> Result<RenderRow
     for _ in 0..2 {
         r.render(&water, 0.0)?;
     }
-    let mut sums = vec![0.0; PASSES.len()];
+    let mut sums = vec![(0.0, 0u32); PASSES.len()];
     let start = Instant::now();
     for _ in 0..frames {
         let f = r.render(&water, 0.0)?;
         for (k, ms) in r.pass_ms(&f).into_iter().enumerate() {
-            sums[k] += ms.unwrap_or(0.0);
+            if let Some(ms) = ms {
+                sums[k] = (sums[k].0 + ms, sums[k].1 + 1);
+            }
         }
     }
     let frame_ms = start.elapsed().as_secs_f64() * 1e3 / frames as f64;
@@ -59,15 +61,12 @@ pub fn run_one(n: u64, width: u32, height: u32, frames: u32) -> Result<RenderRow
         frames,
         frame_ms,
         pipelined_fps,
-        passes: if r.timed() {
-            PASSES
-                .iter()
-                .zip(&sums)
-                .map(|(p, s)| (*p, s / frames as f64))
-                .collect()
-        } else {
-            vec![]
-        },
+        passes: PASSES
+            .iter()
+            .zip(&sums)
+            .filter(|(_, s)| s.1 > 0)
+            .map(|(p, s)| (*p, s.0 / s.1 as f64))
+            .collect(),
     })
 }
 

@@ -65,6 +65,8 @@ pub struct App {
     pub steps_per_s: f64,
     /// Output frames per wall second.
     pub frames_per_s: f64,
+    /// Rendered frames per wall second, when the run renders.
+    pub render_fps: Option<f64>,
     /// Steps/s at the latest frames, for the sparkline.
     pub history: VecDeque<u64>,
     pub map: Option<MapLayers>,
@@ -110,6 +112,7 @@ impl App {
                 }
                 self.last_wall = Some(f.wall_s);
                 self.steps_per_s = f.steps_per_s;
+                self.render_fps = f.render_fps;
                 self.history
                     .push_back(f.steps_per_s.max(0.0).round() as u64);
                 while self.history.len() > HISTORY {

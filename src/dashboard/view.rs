@@ -152,7 +152,7 @@ fn figures(f: &mut Frame, app: &App, area: Rect) {
             Span::raw(v),
         ])
     };
-    let lines = vec![
+    let mut lines = vec![
         row(
             "neighbours",
             format!(
@@ -182,6 +182,9 @@ fn figures(f: &mut Frame, app: &App, area: Rect) {
         row("energy", format!("{} J", g(s.energy))),
         row("NaN", format!("{}", s.nan_count)),
     ];
+    if let Some(r) = app.render_fps {
+        lines.push(row("render", format!("{r:.2} frames/s")));
+    }
     f.render_widget(
         Paragraph::new(lines).block(Block::default().borders(Borders::ALL).title(" figures ")),
         parts[1],

@@ -120,6 +120,7 @@ impl Watcher {
                     out.push(Event::Frame(Box::new(Frame {
                         steps_per_s: v["steps_per_s"].as_f64().unwrap_or(0.0),
                         wall_s: v["wall_s"].as_f64().unwrap_or(0.0),
+                        render_fps: None,
                         stats,
                         map,
                     })));

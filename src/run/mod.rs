@@ -133,6 +133,8 @@ pub struct Frame {
     pub stats: FrameStats,
     pub steps_per_s: f64,
     pub wall_s: f64,
+    /// Rendered frames per wall second, when the run renders (`run --frames`).
+    pub render_fps: Option<f64>,
     pub map: MapLayers,
 }
 

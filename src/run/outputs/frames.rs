@@ -2,7 +2,7 @@
 //! particles are drawn offscreen and written to `frames/frame_%06d.png`; at the end,
 //! `render.json` (ms per pass) and, when asked, the video.
 
-use super::{Ending, Output, Sample};
+use super::{Ending, Output, RenderRate, Sample};
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
 use crate::render::frames::FrameWriter;
@@ -85,10 +85,18 @@ pub struct Frames {
     submit: PassStat,
     bar: Option<ProgressBar>,
     started: Instant,
+    /// Told to the dashboard feed.
+    rate: RenderRate,
 }
 
 impl Frames {
-    pub fn create(dir: &Path, scene: &Scene, end: f64, opts: &FrameOptions) -> Result<Frames> {
+    pub fn create(
+        dir: &Path,
+        scene: &Scene,
+        end: f64,
+        opts: &FrameOptions,
+        rate: RenderRate,
+    ) -> Result<Frames> {
         let renderer = Renderer::new(render_context()?, scene, opts.settings.clone())?;
         let frames_dir = dir.join("frames");
         let threads = std::thread::available_parallelism()
@@ -128,6 +136,7 @@ impl Frames {
             submit: PassStat::default(),
             bar,
             started: Instant::now(),
+            rate,
         })
     }
 
@@ -144,6 +153,9 @@ impl Frames {
             }
             self.writer.write(f.index, f)?;
             self.written += 1;
+            let secs = self.started.elapsed().as_secs_f64();
+            self.rate
+                .set((secs > 0.0).then(|| self.written as f64 / secs));
             if let Some(b) = &self.bar {
                 b.inc(1);
             }

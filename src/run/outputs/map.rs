@@ -1,7 +1,7 @@
 //! The dashboard's feed: the coarse depth and speed map in `depth.bin` (what `freshet watch`
 //! draws) and a [`Event::Frame`] to a live dashboard, per output frame.
 
-use super::{Events, Output, Sample};
+use super::{Events, Output, RenderRate, Sample};
 use crate::error::Result;
 use crate::report::write_atomic;
 use crate::run::mapfile::{self, MapLayers};
@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 const MAP_CELLS: usize = 256;
 
 pub struct DashboardFeed<'e, 'f> {
+    render_fps: RenderRate,
     path: PathBuf,
     grid: GridSpec,
     terrain: Vec<f32>,
@@ -20,9 +21,15 @@ pub struct DashboardFeed<'e, 'f> {
 }
 
 impl<'e, 'f> DashboardFeed<'e, 'f> {
-    pub fn new(dir: &Path, scene: &Scene, events: &'e Events<'f>) -> DashboardFeed<'e, 'f> {
+    pub fn new(
+        dir: &Path,
+        scene: &Scene,
+        events: &'e Events<'f>,
+        render_fps: RenderRate,
+    ) -> DashboardFeed<'e, 'f> {
         let grid = mapfile::coarse_grid(scene, MAP_CELLS);
         DashboardFeed {
+            render_fps,
             path: dir.join("depth.bin"),
             terrain: mapfile::terrain_layer(scene, &grid),
             grid,
@@ -44,6 +51,7 @@ impl Output for DashboardFeed<'_, '_> {
             stats: stats.clone(),
             steps_per_s: at.steps_per_s,
             wall_s: at.wall_s,
+            render_fps: self.render_fps.get(),
             map,
         })));
         Ok(())

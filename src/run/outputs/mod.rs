@@ -99,6 +99,9 @@ pub trait Output {
     }
 }
 
+/// Rendered frames per second, from the frames output to the dashboard feed.
+pub type RenderRate = std::rc::Rc<std::cell::Cell<Option<f64>>>;
+
 /// The event sink the dashboard feed shares with the loop.
 pub type Events<'e> = RefCell<&'e mut dyn FnMut(Event)>;
 
@@ -119,10 +122,12 @@ pub fn standard<'e, 'f: 'e>(
     if scene.spec.output.max_depth {
         v.push(Box::new(MaxDepth::new(dir, scene)));
     }
+    let rate = RenderRate::default();
     if let Some(f) = &opts.frames {
-        v.push(Box::new(Frames::create(dir, scene, opts.end_of(scene), f)?));
+        let end = opts.end_of(scene);
+        v.push(Box::new(Frames::create(dir, scene, end, f, rate.clone())?));
     }
-    v.push(Box::new(DashboardFeed::new(dir, scene, events)));
+    v.push(Box::new(DashboardFeed::new(dir, scene, events, rate)));
     if opts.log {
         v.push(Box::new(LogLines::default()));
     }
