@@ -367,3 +367,42 @@ fn the_mesh_mode_draws_the_wet_part_of_a_depth_field_and_nothing_for_a_dry_one()
     assert!(wet > 160 * 90 / 10, "only {wet} water pixels");
     assert!(d.iter().all(|&v| v == 0.0 || (v > 1.0 && v < 500.0)));
 }
+
+#[test]
+fn sprites_built_on_the_solver_device_match_their_host_twin() {
+    use freshet::backend::Backend;
+    use freshet::render::{instances, Water};
+    if context().is_none() {
+        return;
+    }
+    let s = scene(
+        "[terrain]\nkind = \"noise\"\nsize = [12.0, 8.0]\ncell = 0.25\namplitude = 1.0\nfeature = 4.0\nseed = 2\n[particles]\nspacing = 0.25\n[time]\nend = 1.0\noutput_every = 0.5",
+    );
+    let mut gpu = freshet::gpu::GpuBackend::new(&s).expect("GPU backend");
+    gpu.advance_to(0.5).unwrap();
+    let dp = gpu.device_particles().expect("device particles");
+    let mut r = renderer(dp.ctx.clone(), &s, 160, 90, 1);
+    r.draw_device_particles(&s).unwrap();
+    r.submit(0, Water::Device(&dp), 0.0).unwrap();
+    let frame = r.poll(true).unwrap().pop().unwrap();
+    assert_eq!(dp.ctx.take_fault(), None);
+    assert!(frame.water());
+    let key = |i: &Instance| (i.centre[0].to_bits(), i.centre[1].to_bits());
+    let mut device = r.sprites().unwrap();
+    let mut host = instances(&s, &gpu.snapshot().unwrap());
+    assert_eq!(device.len(), host.len());
+    device.sort_by_key(key);
+    host.sort_by_key(key);
+    let mut worst = 0.0f32;
+    for (d, h) in device.iter().zip(&host) {
+        for k in 0..4 {
+            worst = worst.max((d.centre[k] - h.centre[k]).abs());
+            worst = worst.max((d.extra[k] - h.extra[k]).abs());
+        }
+    }
+    assert!(
+        worst < 1e-4,
+        "device sprites differ from the host twin by {worst}"
+    );
+    eprintln!("{} sprites, worst difference {worst:.1e}", device.len());
+}

@@ -107,6 +107,35 @@ fn render_writes_every_frame_render_json_and_a_video_that_ffprobe_reads() {
         serde_json::from_slice(&std::fs::read(run.join("render.json")).unwrap()).unwrap();
     assert_eq!(report["frames"], 3, "{report}");
     assert_eq!(report["settings"]["width"], 160);
+    assert_eq!(report["particles_from"], "host", "{report}");
+    // On the GPU backend the frames are drawn from the solver's own buffers: only the first
+    // (which fixes the colour range and the attenuation) comes through the host.
+    let o = freshet(
+        dir.path(),
+        &[
+            "render",
+            "s.toml",
+            "--width",
+            "160",
+            "--height",
+            "90",
+            "--out",
+            "gpu",
+            "--backend",
+            "gpu",
+        ],
+        &[],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let gpu_run = common::only_run_dir(&dir.path().join("gpu"));
+    let g: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(gpu_run.join("render.json")).unwrap()).unwrap();
+    assert_eq!(
+        (g["frames"].as_u64(), g["host_frames"].as_u64()),
+        (Some(3), Some(1)),
+        "{g}"
+    );
+    assert_eq!(g["particles_from"], "device", "{g}");
     let have_ffmpeg = Command::new("ffprobe").arg("-version").output().is_ok();
     if !have_ffmpeg {
         assert!(std::env::var_os("CI").is_none(), "CI installs ffmpeg");

@@ -108,6 +108,17 @@ pub struct Snapshot {
     pub airborne: Vec<bool>,
 }
 
+/// A GPU backend's particle buffers, for a renderer on the same device (no round trip through
+/// the host): (x, y, vx, vy) and (m, ρ, h, Ω) of `count` live particles, in the backend's own
+/// order. Valid until the backend steps again.
+#[derive(Clone)]
+pub struct DeviceParticles {
+    pub ctx: crate::gpu::GpuContext,
+    pub pv: wgpu::Buffer,
+    pub mr: wgpu::Buffer,
+    pub count: u32,
+}
+
 pub trait Backend: Send {
     /// e.g. "cpu (rayon, 2 threads)".
     fn name(&self) -> String;
@@ -146,6 +157,11 @@ pub trait Backend: Send {
     /// not copy particles every step) and for outputs (statistics, fields, gauges,
     /// checkpoints). None for a backend without a device.
     fn device_readbacks(&self) -> Option<Readbacks> {
+        None
+    }
+    /// The particles where they live on a device the renderer can draw on; None for a
+    /// backend without one.
+    fn device_particles(&self) -> Option<DeviceParticles> {
         None
     }
 }

@@ -19,11 +19,15 @@ pub struct AdapterSummary {
     pub unfit: Option<String>,
 }
 
+/// A device and its queue (cheap to clone: a renderer may share the solver's device).
+#[derive(Clone)]
 pub struct GpuContext {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub info: wgpu::AdapterInfo,
     pub limits: wgpu::Limits,
+    /// Why the renderer cannot draw on this device (its target formats), if it cannot.
+    pub render_unfit: Option<String>,
     /// Errors outside any error scope (wgpu's default handler would panic), and a lost device,
     /// kept for the backend to report as a failed step.
     faults: Arc<Mutex<Vec<String>>>,
@@ -143,6 +147,27 @@ fn check_adapter_name(infos: &[wgpu::AdapterInfo]) -> Result<()> {
     )))
 }
 
+/// Why the renderer's targets cannot be drawn on `adapter` (R32Uint, Rgba16Float with blending).
+fn render_unfit(adapter: &wgpu::Adapter, name: &str) -> Option<String> {
+    use wgpu::TextureFormat as F;
+    [(F::R32Uint, false), (F::Rgba16Float, true)]
+        .into_iter()
+        .find(|&(format, blend)| {
+            let f = adapter.get_texture_format_features(format);
+            let renders = f
+                .allowed_usages
+                .contains(wgpu::TextureUsages::RENDER_ATTACHMENT);
+            let blends = f.flags.contains(wgpu::TextureFormatFeatureFlags::BLENDABLE);
+            !renders || (blend && !blends)
+        })
+        .map(|(format, blend)| {
+            format!(
+                "the renderer draws into {format:?} targets{}, which adapter {name} cannot",
+                if blend { " with blending" } else { "" }
+            )
+        })
+}
+
 impl GpuContext {
     /// The chosen adapter's device, or `Ok(None)` when there is no adapter at all.
     pub fn new() -> Result<Option<GpuContext>> {
@@ -191,23 +216,9 @@ impl GpuContext {
             max_texture_dimension_2d: adapter.limits().max_texture_dimension_2d,
             ..wgpu::Limits::downlevel_defaults()
         };
-        // GL adapters render to float targets only through their own format features.
-        let features = wgpu::Features::TEXTURE_ADAPTER_SPECIFIC_FORMAT_FEATURES;
-        let ctx = GpuContext::open_with(adapter, limits, features)?;
-        use wgpu::TextureFormat as F;
-        for (format, blend) in [(F::R32Uint, false), (F::Rgba16Float, true)] {
-            let f = adapter.get_texture_format_features(format);
-            let renders = f
-                .allowed_usages
-                .contains(wgpu::TextureUsages::RENDER_ATTACHMENT);
-            let blends = f.flags.contains(wgpu::TextureFormatFeatureFlags::BLENDABLE);
-            if !renders || (blend && !blends) {
-                return Err(Error::bad(format!(
-                    "the renderer draws into {format:?} targets{}, which adapter {} cannot",
-                    if blend { " with blending" } else { "" },
-                    ctx.describe()
-                )));
-            }
+        let ctx = GpuContext::open_with(adapter, limits)?;
+        if let Some(why) = &ctx.render_unfit {
+            return Err(Error::bad(why.clone()));
         }
         Ok(Some(ctx))
     }
@@ -218,22 +229,25 @@ impl GpuContext {
         let name = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
         let required = required_limits(&adapter.limits())
             .map_err(|why| Error::bad(format!("{why} (adapter {name})")))?;
-        GpuContext::open_with(adapter, required, wgpu::Features::empty())
+        // Frames as large as the adapter draws, for a renderer sharing the solver's device.
+        let required = wgpu::Limits {
+            max_texture_dimension_2d: adapter.limits().max_texture_dimension_2d,
+            ..required
+        };
+        GpuContext::open_with(adapter, required)
     }
 
-    /// Opens a device with `required` limits, the `wanted` features the adapter has, and
-    /// timestamps where it has them.
-    fn open_with(
-        adapter: &wgpu::Adapter,
-        required: wgpu::Limits,
-        wanted: wgpu::Features,
-    ) -> Result<GpuContext> {
+    /// Opens a device with `required` limits, timestamps where the adapter has them, and its
+    /// own texture-format features (GL adapters render to the renderer's targets only so).
+    fn open_with(adapter: &wgpu::Adapter, required: wgpu::Limits) -> Result<GpuContext> {
+        let wanted = wgpu::Features::TIMESTAMP_QUERY
+            | wgpu::Features::TEXTURE_ADAPTER_SPECIFIC_FORMAT_FEATURES;
         let info = adapter.get_info();
         let name = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
         let desc = wgpu::DeviceDescriptor {
             label: Some("freshet"),
             // Timestamps only where the adapter has them (`freshet bench`'s device times).
-            required_features: adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wanted),
+            required_features: adapter.features() & wanted,
             required_limits: required,
             ..Default::default()
         };
@@ -254,6 +268,7 @@ impl GpuContext {
             }
         });
         Ok(GpuContext {
+            render_unfit: render_unfit(adapter, &name),
             device,
             queue,
             info,

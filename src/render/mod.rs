@@ -11,6 +11,7 @@ pub mod camera;
 mod composite;
 mod filter;
 pub mod frames;
+pub mod instances;
 pub mod label;
 pub mod mesh;
 mod readback;
@@ -34,7 +35,7 @@ use targets::Targets;
 pub use water_mesh::WaterMesh;
 
 /// The render passes' WGSL files; each is compiled after `common.wgsl`.
-const SHADERS: [(&str, &str); 6] = [
+const SHADERS: [(&str, &str); 7] = [
     (
         "render/terrain.wgsl",
         include_str!("../../shaders/render/terrain.wgsl"),
@@ -58,6 +59,10 @@ const SHADERS: [(&str, &str); 6] = [
     (
         "render/water_mesh.wgsl",
         include_str!("../../shaders/render/water_mesh.wgsl"),
+    ),
+    (
+        "render/instances.wgsl",
+        include_str!("../../shaders/render/instances.wgsl"),
     ),
 ];
 const COMMON: &str = include_str!("../../shaders/render/common.wgsl");
@@ -258,10 +263,13 @@ fn pass_index(name: &str) -> u32 {
 }
 
 /// What a frame draws as water.
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone, Copy)]
 pub enum Water<'a> {
     /// Particles as impostors (the paper's SSFR).
     Particles(&'a [Instance]),
+    /// The same, built on the device from a GPU backend's buffers (the renderer must be on
+    /// that device, with [`Renderer::draw_device_particles`] called once).
+    Device(&'a crate::backend::DeviceParticles),
     /// The depth field as a mesh (the comparison mode).
     Mesh(&'a WaterMesh),
 }
@@ -297,6 +305,8 @@ pub struct Renderer {
     filter: filter::FilterPass,
     composite: composite::CompositePass,
     water_mesh: water_mesh::WaterMeshPass,
+    /// Builds the sprites from a GPU backend's buffers, when the renderer shares its device.
+    sprites: Option<instances::InstancePass>,
     water: Option<(wgpu::Buffer, u32)>,
     readback: Readback,
     stamps: Option<(wgpu::QuerySet, wgpu::Buffer)>,
@@ -363,6 +373,7 @@ impl Renderer {
             filter,
             composite,
             water_mesh,
+            sprites: None,
             water: None,
             readback,
             stamps,
@@ -372,6 +383,74 @@ impl Renderer {
             settings,
             ctx,
         })
+    }
+
+    /// Prepares drawing a GPU backend's particles straight from its buffers
+    /// ([`Water::Device`]); this renderer must be on the backend's device.
+    pub fn draw_device_particles(&mut self, scene: &Scene) -> Result<()> {
+        let ctx = &self.ctx;
+        self.sprites = Some(ctx.checked("building the sprite pass", || {
+            instances::InstancePass::new(ctx, scene)
+        })?);
+        Ok(())
+    }
+
+    /// Whether the colour range and the attenuation are fixed (after the first frame with
+    /// water): device frames cannot set them, having no particle on the host.
+    pub fn calibrated(&self) -> bool {
+        self.attenuation.is_some()
+            && (self.range.is_some() || self.settings.colour_by == ColourBy::Water)
+    }
+
+    /// The particle buffer, grown to hold `bytes`.
+    fn water_buffer(&mut self, bytes: u64) -> &wgpu::Buffer {
+        let fits = matches!(&self.water, Some((b, _)) if b.size() >= bytes);
+        if !fits {
+            let buf = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("render particles"),
+                size: bytes.next_power_of_two().max(256),
+                usage: wgpu::BufferUsages::VERTEX
+                    | wgpu::BufferUsages::STORAGE
+                    | wgpu::BufferUsages::COPY_DST
+                    | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            self.water = Some((buf, 0));
+        }
+        &self.water.as_ref().expect("a particle buffer").0
+    }
+
+    /// The sprites of the last frame, read back (tests of the device-built ones).
+    pub fn sprites(&self) -> Result<Vec<Instance>> {
+        let Some((buf, n)) = &self.water else {
+            return Ok(vec![]);
+        };
+        let bytes = instances::bytes(*n);
+        let staging = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("sprites readback"),
+            size: bytes.max(4),
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        let mut enc = self
+            .ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+        enc.copy_buffer_to_buffer(buf, 0, &staging, 0, bytes);
+        self.ctx.queue.submit([enc.finish()]);
+        let slice = staging.slice(..);
+        slice.map_async(wgpu::MapMode::Read, |_| {});
+        self.ctx
+            .device
+            .poll(wgpu::PollType::Wait {
+                submission_index: None,
+                timeout: None,
+            })
+            .map_err(|e| Error::run(format!("GPU device lost or timed out: {e}")))?;
+        let data = slice
+            .get_mapped_range()
+            .map_err(|e| Error::run(format!("cannot read the sprites back: {e}")))?;
+        Ok(bytemuck::pod_collect_to_vec(&data[..bytes as usize]))
     }
 
     /// Replaces the camera (a still from a chosen view, tests).
@@ -452,24 +531,13 @@ impl Renderer {
     }
 
     fn upload_water(&mut self, water: &[Instance]) {
-        let n = water.len() as u32;
         let bytes: &[u8] = bytemuck::cast_slice(water);
-        let fits = matches!(&self.water, Some((b, _)) if b.size() >= bytes.len() as u64);
-        if !fits && n > 0 {
-            let size = (bytes.len() as u64).next_power_of_two().max(256);
-            let buf = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("render particles"),
-                size,
-                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            });
-            self.water = Some((buf, 0));
+        if !water.is_empty() {
+            let buf = self.water_buffer(bytes.len() as u64).clone();
+            self.ctx.queue.write_buffer(&buf, 0, bytes);
         }
-        if let Some((buf, count)) = &mut self.water {
-            if n > 0 {
-                self.ctx.queue.write_buffer(buf, 0, bytes);
-            }
-            *count = n;
+        if let Some((_, count)) = &mut self.water {
+            *count = water.len() as u32;
         }
     }
 
@@ -511,6 +579,18 @@ impl Renderer {
                 self.upload_water(p);
                 (!p.is_empty()).then_some(Drawn::Particles)
             }
+            Water::Device(dp) => {
+                if self.sprites.is_none() {
+                    return Err(Error::run(
+                        "device particles given to a renderer not prepared for them",
+                    ));
+                }
+                self.water_buffer(instances::bytes(dp.count));
+                if let Some((_, count)) = &mut self.water {
+                    *count = dp.count;
+                }
+                (dp.count > 0).then_some(Drawn::Particles)
+            }
             Water::Mesh(m) => {
                 let wet = m.indices.iter().map(|&k| m.vertices[k as usize].field);
                 self.calibrate(wet.map(|f| (f[0], f[1])));
@@ -539,6 +619,11 @@ impl Renderer {
                     end_of_pass_write_index: Some(2 * k + 1),
                 })
             };
+            if let (Water::Device(dp), Some(sprites), Some((buf, _))) =
+                (water, &self.sprites, particles)
+            {
+                sprites.record(ctx, &mut enc, dp, buf);
+            }
             self.terrain
                 .record(&mut enc, &self.targets, times("terrain"));
             match (drawn, particles) {

@@ -256,7 +256,8 @@ pub fn run(
     let record = RunRecord::new(&dir, scene, backend, opts, end);
     let mut progress = Progress::after(checkpoint.as_ref());
     let events = RefCell::new(events);
-    let mut outputs = match outputs::standard(scene, &dir, opts, &events) {
+    let device = backend.device_particles();
+    let mut outputs = match outputs::standard(scene, &dir, opts, &events, device) {
         Ok(o) => o,
         Err(e) => {
             let _ = record.write(&Outcome::failed(&e.to_string(), progress.wall_before));

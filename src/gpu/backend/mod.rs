@@ -288,6 +288,19 @@ impl Backend for GpuBackend {
         Ok(codec::encode(&state))
     }
 
+    fn device_particles(&self) -> Option<crate::backend::DeviceParticles> {
+        if self.ctx.render_unfit.is_some() {
+            return None;
+        }
+        let s = &self.res.sets[self.parity];
+        Some(crate::backend::DeviceParticles {
+            ctx: self.ctx.clone(),
+            pv: s.pv.clone(),
+            mr: s.mr.clone(),
+            count: self.n_alive,
+        })
+    }
+
     fn device_readbacks(&self) -> Option<Readbacks> {
         let stepping = self.batch_readbacks.load(Ordering::Relaxed);
         Some(Readbacks {

@@ -3,6 +3,7 @@
 //! `render.json` (ms per pass) and, when asked, the video.
 
 use super::{Ending, Output, RenderRate, Sample};
+use crate::backend::DeviceParticles;
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
 use crate::render::frames::FrameWriter;
@@ -67,6 +68,10 @@ struct RenderReport<'a> {
     /// Frames per second of wall time over the whole run, simulation included.
     frames_per_s: f64,
     png_encode_ms: f64,
+    /// "device": drawn from the solver's buffers on its device; "host": from snapshots.
+    particles_from: &'static str,
+    /// Frames whose particles came through the host.
+    host_frames: u64,
     video: Option<String>,
 }
 
@@ -87,6 +92,10 @@ pub struct Frames {
     started: Instant,
     /// Told to the dashboard feed.
     rate: RenderRate,
+    /// The particles are drawn from the solver's buffers; frames that still came through the
+    /// host (the first with water, which fixes the colour range and attenuation).
+    on_device: bool,
+    host_frames: u64,
 }
 
 impl Frames {
@@ -96,8 +105,20 @@ impl Frames {
         end: f64,
         opts: &FrameOptions,
         rate: RenderRate,
+        device: Option<DeviceParticles>,
     ) -> Result<Frames> {
-        let renderer = Renderer::new(render_context()?, scene, opts.settings.clone())?;
+        // On the solver's own device where it has one (the particles then never cross the
+        // host), else on a render device of its own.
+        let shared = device.filter(|_| opts.settings.water == WaterKind::Particles);
+        let on_device = shared.is_some();
+        let ctx = match shared {
+            Some(d) => d.ctx,
+            None => render_context()?,
+        };
+        let mut renderer = Renderer::new(ctx, scene, opts.settings.clone())?;
+        if on_device {
+            renderer.draw_device_particles(scene)?;
+        }
         let frames_dir = dir.join("frames");
         let threads = std::thread::available_parallelism()
             .map(|n| n.get())
@@ -137,6 +158,8 @@ impl Frames {
             bar,
             started: Instant::now(),
             rate,
+            on_device,
+            host_frames: 0,
         })
     }
 
@@ -179,6 +202,8 @@ impl Frames {
             submit_ms: self.submit.clone(),
             frames_per_s: self.written as f64 / self.started.elapsed().as_secs_f64().max(1e-9),
             png_encode_ms: png_ms,
+            particles_from: if self.on_device { "device" } else { "host" },
+            host_frames: self.host_frames,
             video,
         };
         let json =
@@ -207,13 +232,21 @@ impl Output for Frames {
         } else {
             0.0
         };
-        match self.opts.settings.water {
-            WaterKind::Particles => {
+        let device = at
+            .backend
+            .device_particles()
+            .filter(|_| self.on_device && self.renderer.calibrated());
+        match (self.opts.settings.water, device) {
+            (WaterKind::Particles, Some(dp)) => {
+                self.renderer.submit(self.next, Water::Device(&dp), f)?;
+            }
+            (WaterKind::Particles, None) => {
                 let water = instances(at.scene, &at.backend.snapshot()?);
                 self.renderer
                     .submit(self.next, Water::Particles(&water), f)?;
+                self.host_frames += 1;
             }
-            WaterKind::Mesh => {
+            (WaterKind::Mesh, _) => {
                 let grid = WaterMesh::grid(at.scene);
                 let depth = at.backend.depth_field(&grid)?;
                 let speed = at.backend.speed_field(&grid)?;

@@ -106,11 +106,14 @@ pub type RenderRate = std::rc::Rc<std::cell::Cell<Option<f64>>>;
 pub type Events<'e> = RefCell<&'e mut dyn FnMut(Event)>;
 
 /// Every output a run of `scene` writes into `dir`.
+/// (`device`: the backend's particles on its device, which the frames are drawn from where it
+/// can.)
 pub fn standard<'e, 'f: 'e>(
     scene: &Scene,
     dir: &Path,
     opts: &RunOptions,
     events: &'e Events<'f>,
+    device: Option<crate::backend::DeviceParticles>,
 ) -> Result<Vec<Box<dyn Output + 'e>>> {
     let mut v: Vec<Box<dyn Output + 'e>> = vec![Box::new(StatsStream::create(dir)?)];
     if !scene.gauges.is_empty() {
@@ -125,7 +128,8 @@ pub fn standard<'e, 'f: 'e>(
     let rate = RenderRate::default();
     if let Some(f) = &opts.frames {
         let end = opts.end_of(scene);
-        v.push(Box::new(Frames::create(dir, scene, end, f, rate.clone())?));
+        let frames = Frames::create(dir, scene, end, f, rate.clone(), device)?;
+        v.push(Box::new(frames));
     }
     v.push(Box::new(DashboardFeed::new(dir, scene, events, rate)));
     if opts.log {
