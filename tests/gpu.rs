@@ -17,14 +17,7 @@ use freshet::validation::{
 #[test]
 fn every_shader_validates_without_an_adapter() {
     for (name, src) in freshet::gpu::shader_sources() {
-        let module = naga::front::wgsl::parse_str(&src)
-            .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(&src)));
-        naga::valid::Validator::new(
-            naga::valid::ValidationFlags::all(),
-            naga::valid::Capabilities::default(),
-        )
-        .validate(&module)
-        .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+        common::validate_wgsl(name, &src);
     }
 }
 

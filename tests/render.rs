@@ -2,6 +2,7 @@
 //! (lavapipe), and golden images compared with a perceptual metric (DSSIM, the structural
 //! similarity from the dssim-core crate).
 
+mod common;
 use freshet::gpu::GpuContext;
 use freshet::render::camera::Camera;
 use freshet::render::{FilterKind, Instance, RenderSettings, Renderer};
@@ -62,14 +63,7 @@ fn renderer(ctx: GpuContext, s: &Scene, w: u32, h: u32, filter: u32) -> Renderer
 #[test]
 fn every_render_shader_validates_without_an_adapter() {
     for (name, src) in freshet::render::shader_sources() {
-        let module = naga::front::wgsl::parse_str(&src)
-            .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(&src)));
-        naga::valid::Validator::new(
-            naga::valid::ValidationFlags::all(),
-            naga::valid::Capabilities::default(),
-        )
-        .validate(&module)
-        .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+        common::validate_wgsl(&name, &src);
     }
 }
 

@@ -68,6 +68,17 @@ fn billboard(k: u32, centre_local: vec3<f32>, field: vec4<f32>) -> Sprite {
     return out;
 }
 
+// The vertex stage of both sprite passes: one quad per particle (instance attributes: centre
+// and column depth; speed, squash and radius).
+@vertex
+fn vs_sprite(
+    @builtin(vertex_index) k: u32,
+    @location(0) centre: vec4<f32>,
+    @location(1) extra: vec4<f32>,
+) -> Sprite {
+    return billboard(k, centre.xyz, vec4<f32>(centre.w, extra.x, extra.y, extra.z));
+}
+
 // Where the view ray through `ray` meets the particle centred at `c` (view space): a sphere
 // of radius `r` squashed along the world's vertical by `squash` (its half-height over r; water
 // thinner than a sphere is a disc, so a thin sheet still covers the ground between

@@ -8,15 +8,6 @@ struct SphereOut {
     @builtin(frag_depth) z: f32,
 };
 
-@vertex
-fn vs_sphere(
-    @builtin(vertex_index) k: u32,
-    @location(0) centre: vec4<f32>,
-    @location(1) extra: vec4<f32>,
-) -> Sprite {
-    return billboard(k, centre.xyz, vec4<f32>(centre.w, extra.x, extra.y, extra.z));
-}
-
 @fragment
 fn fs_sphere(in: Sprite) -> SphereOut {
     let h = particle_hit(in.ray, in.centre, in.field.w, in.field.z);

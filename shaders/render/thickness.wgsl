@@ -4,15 +4,6 @@
 // under each pixel rather than a count of overlapping sprites. Depth-tested against the
 // terrain, never written.
 
-@vertex
-fn vs_thickness(
-    @builtin(vertex_index) k: u32,
-    @location(0) centre: vec4<f32>,
-    @location(1) extra: vec4<f32>,
-) -> Sprite {
-    return billboard(k, centre.xyz, vec4<f32>(centre.w, extra.x, extra.y, extra.z));
-}
-
 @fragment
 fn fs_thickness(in: Sprite) -> @location(0) vec4<f32> {
     let h = particle_hit(in.ray, in.centre, in.field.w, in.field.z);

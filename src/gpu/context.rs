@@ -277,6 +277,18 @@ impl GpuContext {
         })
     }
 
+    /// Maps `buffer` for reading and waits until it is (a blocking readback's last step).
+    pub fn map_read(&self, buffer: &wgpu::Buffer) -> Result<()> {
+        buffer.slice(..).map_async(wgpu::MapMode::Read, |_| {});
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: None,
+                timeout: None,
+            })
+            .map(|_| ())
+            .map_err(|e| Error::run(format!("GPU device lost or timed out: {e}")))
+    }
+
     /// The first error met outside an error scope, or a lost device, since the last call.
     pub fn take_fault(&self) -> Option<String> {
         let mut f = self.faults.lock().ok()?;

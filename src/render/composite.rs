@@ -1,7 +1,7 @@
 //! The composite pass (`shaders/render/composite.wgsl`): paper eq 18 over the water, terrain
 //! or sky elsewhere, into the frame that is read back.
 
-use super::filter::{fullscreen_pipeline, record_fullscreen};
+use super::passes;
 use super::targets::{DepthImage, Targets, COLOUR_FORMAT};
 use crate::gpu::GpuContext;
 
@@ -14,7 +14,7 @@ pub struct CompositePass {
 
 impl CompositePass {
     pub fn new(ctx: &GpuContext, uniform: &wgpu::Buffer, t: &Targets) -> CompositePass {
-        let pipeline = fullscreen_pipeline(
+        let pipeline = passes::fullscreen(
             ctx,
             "render/composite.wgsl",
             "fs_composite",
@@ -60,7 +60,7 @@ impl CompositePass {
         depth: DepthImage,
         timestamps: Option<wgpu::RenderPassTimestampWrites>,
     ) {
-        record_fullscreen(
+        passes::draw_fullscreen(
             enc,
             "composite",
             &self.pipeline,

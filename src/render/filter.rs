@@ -1,72 +1,9 @@
 //! The bilateral filter pass (`shaders/render/filter.wgsl`), iterated between a ping-pong pair
-//! so that the spheres' raw depth is kept. Also the fullscreen pipeline the composite shares.
+//! so that the spheres' raw depth is kept.
 
+use super::passes;
 use super::targets::{DepthImage, Targets, WATER_DEPTH_FORMAT};
 use crate::gpu::GpuContext;
-
-/// A pipeline that runs `fragment` of `file` once per pixel (a fullscreen triangle); with no
-/// `layout`, the one its shader implies.
-pub(super) fn fullscreen_pipeline(
-    ctx: &GpuContext,
-    file: &str,
-    fragment: &str,
-    format: wgpu::TextureFormat,
-    layout: Option<&wgpu::PipelineLayout>,
-) -> wgpu::RenderPipeline {
-    let module = super::module(ctx, file);
-    ctx.device
-        .create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some(file),
-            layout,
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_fullscreen"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            primitive: Default::default(),
-            depth_stencil: None,
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some(fragment),
-                compilation_options: Default::default(),
-                targets: &[Some(format.into())],
-            }),
-            multiview_mask: None,
-            cache: None,
-        })
-}
-
-/// One fullscreen draw into `target`.
-pub(super) fn record_fullscreen(
-    enc: &mut wgpu::CommandEncoder,
-    label: &str,
-    pipeline: &wgpu::RenderPipeline,
-    group: &wgpu::BindGroup,
-    target: &wgpu::TextureView,
-    timestamps: Option<wgpu::RenderPassTimestampWrites>,
-) {
-    let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-        label: Some(label),
-        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-            view: target,
-            depth_slice: None,
-            resolve_target: None,
-            ops: wgpu::Operations {
-                load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                store: wgpu::StoreOp::Store,
-            },
-        })],
-        depth_stencil_attachment: None,
-        timestamp_writes: timestamps,
-        occlusion_query_set: None,
-        multiview_mask: None,
-    });
-    pass.set_pipeline(pipeline);
-    pass.set_bind_group(0, group, &[]);
-    pass.draw(0..3, 0..1);
-}
 
 /// The filter step `k` (0-based) reads `from` and writes `to`.
 fn step(k: u32) -> (DepthImage, DepthImage) {
@@ -125,7 +62,7 @@ impl FilterPass {
             });
         let pipelines = ["fs_filter_x", "fs_filter_y"].map(|e| {
             let l = Some(&pipeline_layout);
-            fullscreen_pipeline(ctx, "render/filter.wgsl", e, WATER_DEPTH_FORMAT, l)
+            passes::fullscreen(ctx, "render/filter.wgsl", e, WATER_DEPTH_FORMAT, l)
         });
         let reading = [DepthImage::Raw, DepthImage::Ping, DepthImage::Pong].map(|src| {
             ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -179,7 +116,7 @@ impl FilterPass {
                 _ => &self.pong,
             };
             let pipeline = &self.pipelines[k as usize % 2];
-            record_fullscreen(enc, "filter", pipeline, group, target, timestamps);
+            passes::draw_fullscreen(enc, "filter", pipeline, group, target, timestamps);
             result = to;
         }
         result

@@ -206,13 +206,7 @@ mod tests {
         pass.record(&ctx, &mut enc, &dp, &out);
         enc.copy_buffer_to_buffer(&out, 0, &staging, 0, 64);
         ctx.queue.submit([enc.finish()]);
-        staging.slice(..).map_async(wgpu::MapMode::Read, |_| {});
-        ctx.device
-            .poll(wgpu::PollType::Wait {
-                submission_index: None,
-                timeout: None,
-            })
-            .unwrap();
+        ctx.map_read(&staging).unwrap();
         let got: Vec<Instance> =
             bytemuck::pod_collect_to_vec(&staging.slice(..).get_mapped_range().unwrap());
         // Depth ρ/ρw; radius h · spacing · particle_radius / h0; the first moves at |(3, 4)|.

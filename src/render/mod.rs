@@ -14,6 +14,7 @@ pub mod frames;
 pub mod instances;
 pub mod label;
 pub mod mesh;
+mod passes;
 mod readback;
 mod spheres;
 mod targets;
@@ -300,8 +301,8 @@ pub struct Renderer {
     uniform: wgpu::Buffer,
     targets: Targets,
     terrain: terrain::TerrainPass,
-    spheres: spheres::SpherePass,
-    thickness: thickness::ThicknessPass,
+    spheres: spheres::SpritePass,
+    thickness: spheres::SpritePass,
     filter: filter::FilterPass,
     composite: composite::CompositePass,
     water_mesh: water_mesh::WaterMeshPass,
@@ -343,8 +344,8 @@ impl Renderer {
             });
             let targets = Targets::new(&ctx, settings.width, settings.height);
             let terrain = terrain::TerrainPass::new(&ctx, &uniform, &mesh);
-            let spheres = spheres::SpherePass::new(&ctx, &uniform);
-            let thickness = thickness::ThicknessPass::new(&ctx, &uniform);
+            let spheres = spheres::sphere_pass(&ctx, &uniform);
+            let thickness = thickness::thickness_pass(&ctx, &uniform);
             let filter = filter::FilterPass::new(&ctx, &uniform, &targets);
             let composite = composite::CompositePass::new(&ctx, &uniform, &targets);
             let water_mesh = water_mesh::WaterMeshPass::new(&ctx, &uniform);
@@ -438,16 +439,9 @@ impl Renderer {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
         enc.copy_buffer_to_buffer(buf, 0, &staging, 0, bytes);
         self.ctx.queue.submit([enc.finish()]);
-        let slice = staging.slice(..);
-        slice.map_async(wgpu::MapMode::Read, |_| {});
-        self.ctx
-            .device
-            .poll(wgpu::PollType::Wait {
-                submission_index: None,
-                timeout: None,
-            })
-            .map_err(|e| Error::run(format!("GPU device lost or timed out: {e}")))?;
-        let data = slice
+        self.ctx.map_read(&staging)?;
+        let data = staging
+            .slice(..)
             .get_mapped_range()
             .map_err(|e| Error::run(format!("cannot read the sprites back: {e}")))?;
         Ok(bytemuck::pod_collect_to_vec(&data[..bytes as usize]))
@@ -628,10 +622,12 @@ impl Renderer {
                 .record(&mut enc, &self.targets, times("terrain"));
             match (drawn, particles) {
                 (Some(Drawn::Particles), Some((buf, n))) => {
+                    let t = &self.targets;
+                    let ts = times("thickness");
                     self.thickness
-                        .record(&mut enc, &self.targets, buf, *n, times("thickness"));
-                    self.spheres
-                        .record(&mut enc, &self.targets, buf, *n, times("spheres"));
+                        .record(&mut enc, &t.thickness, t, (buf, *n), ts);
+                    let ts = times("spheres");
+                    self.spheres.record(&mut enc, &t.raw_view, t, (buf, *n), ts);
                     ran.extend(["thickness", "spheres"]);
                 }
                 (Some(Drawn::Mesh), _) => {

@@ -123,25 +123,14 @@ impl Targets {
 
     /// A frame without water: the water's depth and thickness are cleared, nothing drawn.
     pub fn clear_water(&self, enc: &mut wgpu::CommandEncoder) {
-        fn clear(view: &wgpu::TextureView) -> wgpu::RenderPassColorAttachment<'_> {
-            wgpu::RenderPassColorAttachment {
-                view,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                    store: wgpu::StoreOp::Store,
-                },
-            }
-        }
-        drop(enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("no water"),
-            color_attachments: &[Some(clear(&self.raw_view)), Some(clear(&self.thickness))],
-            depth_stencil_attachment: None,
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        }));
+        let targets = [&self.raw_view, &self.thickness];
+        drop(super::passes::begin(
+            enc,
+            "no water",
+            &targets,
+            super::passes::Depth::None,
+            None,
+        ));
     }
 
     /// Replaces the raw water depth (row 0 at the top).
@@ -202,15 +191,9 @@ impl Targets {
             self.extent(),
         );
         ctx.queue.submit([enc.finish()]);
-        let slice = buf.slice(..);
-        slice.map_async(wgpu::MapMode::Read, |_| {});
-        ctx.device
-            .poll(wgpu::PollType::Wait {
-                submission_index: None,
-                timeout: None,
-            })
-            .map_err(|e| Error::run(format!("GPU device lost or timed out: {e}")))?;
-        let data = slice
+        ctx.map_read(&buf)?;
+        let data = buf
+            .slice(..)
             .get_mapped_range()
             .map_err(|e| Error::run(format!("cannot read the GPU back: {e}")))?;
         let mut out = Vec::with_capacity((self.width * self.height) as usize);

@@ -2,7 +2,8 @@
 //! the particle passes. The depth and speed fields on a grid become a mesh at the water's
 //! surface, with a triangle wherever its three corners are wet.
 
-use super::targets::{Targets, DEPTH_FORMAT, THICKNESS_FORMAT, WATER_DEPTH_FORMAT};
+use super::passes::{self, Depth};
+use super::targets::{Targets, THICKNESS_FORMAT, WATER_DEPTH_FORMAT};
 use crate::gpu::GpuContext;
 use crate::scene::{GridSpec, Scene};
 use bytemuck::{Pod, Zeroable};
@@ -73,48 +74,26 @@ pub struct WaterMeshPass {
 
 impl WaterMeshPass {
     pub fn new(ctx: &GpuContext, uniform: &wgpu::Buffer) -> WaterMeshPass {
-        let module = super::module(ctx, "render/water_mesh.wgsl");
         let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x2];
-        let pipeline = ctx
-            .device
-            .create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("water mesh"),
-                layout: None,
-                vertex: wgpu::VertexState {
-                    module: &module,
-                    entry_point: Some("vs_water"),
-                    compilation_options: Default::default(),
-                    buffers: &[Some(wgpu::VertexBufferLayout {
-                        array_stride: std::mem::size_of::<WaterVertex>() as u64,
-                        step_mode: wgpu::VertexStepMode::Vertex,
-                        attributes: &attributes,
-                    })],
-                },
-                primitive: wgpu::PrimitiveState::default(),
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Less),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: Default::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &module,
-                    entry_point: Some("fs_water"),
-                    compilation_options: Default::default(),
-                    targets: &[
-                        Some(WATER_DEPTH_FORMAT.into()),
-                        Some(THICKNESS_FORMAT.into()),
-                    ],
-                }),
-                multiview_mask: None,
-                cache: None,
-            });
-        let group = super::spheres::uniform_group(ctx, &pipeline, uniform);
+        let pipeline = passes::depth_tested(
+            ctx,
+            "render/water_mesh.wgsl",
+            ("vs_water", "fs_water"),
+            wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<WaterVertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &attributes,
+            },
+            wgpu::PrimitiveTopology::TriangleList,
+            &[
+                Some(WATER_DEPTH_FORMAT.into()),
+                Some(THICKNESS_FORMAT.into()),
+            ],
+            true,
+        );
         WaterMeshPass {
+            group: passes::uniform_group(ctx, &pipeline, uniform),
             pipeline,
-            group,
             buffers: None,
         }
     }
@@ -158,32 +137,13 @@ impl WaterMeshPass {
         let Some((vertices, indices, count)) = &self.buffers else {
             return;
         };
-        let clear = |view| {
-            Some(wgpu::RenderPassColorAttachment {
-                view,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                    store: wgpu::StoreOp::Store,
-                },
-            })
-        };
-        let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("water mesh"),
-            color_attachments: &[clear(&t.raw_view), clear(&t.thickness)],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &t.depth,
-                depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Load,
-                    store: wgpu::StoreOp::Store,
-                }),
-                stencil_ops: None,
-            }),
-            timestamp_writes: timestamps,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        let mut pass = passes::begin(
+            enc,
+            "water mesh",
+            &[&t.raw_view, &t.thickness],
+            Depth::Load(&t.depth),
+            timestamps,
+        );
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, &self.group, &[]);
         pass.set_vertex_buffer(0, vertices.slice(..));

@@ -124,3 +124,16 @@ pub fn npz(arrays: &[(&str, Vec<u8>)]) -> Vec<u8> {
     }
     out
 }
+
+/// Parses and validates a WGSL module with naga (no adapter needed), naming it on failure.
+#[allow(dead_code)]
+pub fn validate_wgsl(name: &str, src: &str) {
+    let module = naga::front::wgsl::parse_str(src)
+        .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(src)));
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::default(),
+    )
+    .validate(&module)
+    .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+}

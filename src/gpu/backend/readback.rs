@@ -40,15 +40,8 @@ impl GpuBackend {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::run(format!("GPU validation error: {e}")));
         }
+        self.ctx.map_read(&staging)?;
         let slice = staging.slice(..);
-        slice.map_async(wgpu::MapMode::Read, |_| {});
-        self.ctx
-            .device
-            .poll(wgpu::PollType::Wait {
-                submission_index: None,
-                timeout: None,
-            })
-            .map_err(|e| Error::run(format!("GPU device lost or timed out: {e}")))?;
         self.readbacks.fetch_add(1, Ordering::Relaxed);
         if self.stepping.load(Ordering::Relaxed) {
             self.batch_readbacks.fetch_add(1, Ordering::Relaxed);
