@@ -132,9 +132,6 @@ fn cmd_render(r: RenderArgs) -> Result<()> {
         }
         settings.range = Some([v[0], v[1]]);
     }
-    let ctx = crate::run::outputs::render_context()?;
-    settings.check(ctx.limits.max_texture_dimension_2d)?;
-    drop(ctx);
     if let Some(v) = &r.video {
         let dir = v.parent().filter(|p| !p.as_os_str().is_empty());
         if dir.is_some_and(|d| !d.is_dir()) {
@@ -204,6 +201,11 @@ fn cmd_run(a: RunArgs, frames: Option<FrameOptions>) -> Result<()> {
             progress: false,
         })
     });
+    // Rendering needs an adapter, and the frames must fit it: said before anything is written.
+    if let Some(f) = &frames {
+        let ctx = crate::run::outputs::render_context()?;
+        f.settings.check(&ctx.limits)?;
+    }
     let progress_bar = frames.as_ref().is_some_and(|f| f.progress);
     let opts = RunOptions {
         out: a.out.clone(),

@@ -207,7 +207,7 @@ fn bad_sizes_and_a_missing_adapter_are_refused_before_anything_is_written() {
     std::fs::write(dir.path().join("s.toml"), SCENE).unwrap();
     /// Extra flags, environment, and what the message must say.
     type Case<'a> = (&'a [&'a str], &'a [(&'a str, &'a str)], &'a str);
-    let cases: [Case; 4] = [
+    let cases: [Case; 5] = [
         (&["--width", "161"], &[], "must be even"),
         (
             &["--width", "70000", "--height", "2"],
@@ -215,6 +215,7 @@ fn bad_sizes_and_a_missing_adapter_are_refused_before_anything_is_written() {
             "largest texture",
         ),
         (&["--at", "9"], &[], "after the scene's end"),
+        (&["--filter-iterations", "51"], &[], "at most 50"),
         (
             &[],
             &[
@@ -238,6 +239,26 @@ fn bad_sizes_and_a_missing_adapter_are_refused_before_anything_is_written() {
             "{args:?} wrote a run directory"
         );
     }
+    // `run --frames` is held to the same: no adapter, exit 2, nothing written.
+    let no_adapter = [
+        ("VK_ICD_FILENAMES", "/nonexistent"),
+        ("WGPU_BACKEND", "vulkan"),
+    ];
+    let o = freshet(
+        dir.path(),
+        &["run", "s.toml", "--frames", "--headless", "--out", "out"],
+        &no_adapter,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o).contains("rendering needs a GPU adapter"),
+        "{}",
+        text(&o)
+    );
+    assert!(
+        !dir.path().join("out").exists(),
+        "run --frames wrote a run directory"
+    );
 }
 
 #[test]

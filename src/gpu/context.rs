@@ -212,8 +212,11 @@ impl GpuContext {
             return Ok(None);
         };
         let adapter = &all[k];
+        let a = adapter.limits();
         let limits = wgpu::Limits {
-            max_texture_dimension_2d: adapter.limits().max_texture_dimension_2d,
+            max_texture_dimension_2d: a.max_texture_dimension_2d,
+            max_buffer_size: a.max_buffer_size,
+            max_storage_buffer_binding_size: a.max_storage_buffer_binding_size,
             ..wgpu::Limits::downlevel_defaults()
         };
         let ctx = GpuContext::open_with(adapter, limits)?;

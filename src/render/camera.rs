@@ -18,7 +18,14 @@ pub struct Camera {
 
 impl Camera {
     pub fn view(&self) -> Mat4 {
-        Mat4::look_at_rh(self.eye.as_vec3(), self.target.as_vec3(), Vec3::Z)
+        // Looking straight down, north is up in the frame.
+        let fwd = (self.target - self.eye).normalize();
+        let up = if fwd.cross(DVec3::Z).length() < 1e-6 {
+            Vec3::Y
+        } else {
+            Vec3::Z
+        };
+        Mat4::look_at_rh(self.eye.as_vec3(), self.target.as_vec3(), up)
     }
 
     /// Right-handed perspective with depth in [0, 1].
@@ -136,6 +143,18 @@ impl CameraRig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_camera_looking_straight_down_has_a_finite_view() {
+        let c = Camera {
+            eye: DVec3::new(5.0, 5.0, 100.0),
+            target: DVec3::new(5.0, 5.0, 0.0),
+            fov_y: 0.7,
+            near: 1.0,
+            far: 200.0,
+        };
+        assert!(c.view().is_finite());
+    }
 
     #[test]
     fn an_orbit_keeps_the_distance_and_height_and_turns_by_its_angle() {

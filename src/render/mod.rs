@@ -140,7 +140,10 @@ impl RenderSettings {
     }
 
     /// Even sizes (video encoders need them) within the adapter's texture limit.
-    pub fn check(&self, max_texture: u32) -> Result<()> {
+    /// Also: the frame's staging buffer within the adapter's largest buffer, and at most 50
+    /// filter iterations.
+    pub fn check(&self, limits: &wgpu::Limits) -> Result<()> {
+        let max_texture = limits.max_texture_dimension_2d;
         let (w, h) = (self.width, self.height);
         if w < 2 || h < 2 || w % 2 == 1 || h % 2 == 1 {
             return Err(Error::bad(format!(
@@ -150,6 +153,19 @@ impl RenderSettings {
         if w > max_texture || h > max_texture {
             return Err(Error::bad(format!(
                 "--width {w} --height {h}: this adapter's largest texture is {max_texture} pixels a side"
+            )));
+        }
+        let staging = targets::padded_row(w, 4) as u64 * h as u64 + readback::STAMP_BYTES;
+        if staging > limits.max_buffer_size {
+            return Err(Error::bad(format!(
+                "--width {w} --height {h}: a frame needs a {staging}-byte readback buffer; this adapter's largest is {}",
+                limits.max_buffer_size
+            )));
+        }
+        if self.filter_iterations > 50 {
+            return Err(Error::bad(format!(
+                "--filter-iterations {}: at most 50",
+                self.filter_iterations
             )));
         }
         Ok(())
@@ -201,7 +217,8 @@ pub fn instances(scene: &Scene, snap: &Snapshot) -> Vec<Instance> {
             let depth = snap.rho[k] / rw;
             let bed = scene.terrain.height_at(p);
             // Half-height in drawn (exaggerated) metres.
-            let half = (depth * ex / 1.5).clamp(MIN_SQUASH * radius, radius);
+            // max/min, not clamp: a NaN h must reach the run's health check, not panic here.
+            let half = (depth * ex / 1.5).max(MIN_SQUASH * radius).min(radius);
             let z = bed * ex + (depth * ex - 0.5 * half).max(0.5 * half);
             Instance {
                 centre: [p.x as f32, p.y as f32, z as f32, depth as f32],
@@ -321,7 +338,7 @@ pub struct Renderer {
 
 impl Renderer {
     pub fn new(ctx: GpuContext, scene: &Scene, settings: RenderSettings) -> Result<Renderer> {
-        settings.check(ctx.limits.max_texture_dimension_2d)?;
+        settings.check(&ctx.limits)?;
         let r = &scene.spec.render;
         let mesh = mesh::scene_mesh(scene, r.exaggeration, r.obstacle_height);
         let rig = CameraRig::for_scene(scene, settings.width as f64 / settings.height as f64);
@@ -396,6 +413,17 @@ impl Renderer {
         Ok(())
     }
 
+    /// The colour range and the attenuation fixed so far (a checkpoint keeps them, so that a
+    /// resumed render keeps its colours).
+    pub fn calibration(&self) -> (Option<[f64; 2]>, Option<f64>) {
+        (self.range, self.attenuation)
+    }
+
+    pub fn set_calibration(&mut self, range: Option<[f64; 2]>, attenuation: Option<f64>) {
+        self.range = self.range.or(range);
+        self.attenuation = self.attenuation.or(attenuation);
+    }
+
     /// Whether the colour range and the attenuation are fixed (after the first frame with
     /// water): device frames cannot set them, having no particle on the host.
     pub fn calibrated(&self) -> bool {
@@ -403,13 +431,23 @@ impl Renderer {
             && (self.range.is_some() || self.settings.colour_by == ColourBy::Water)
     }
 
-    /// The particle buffer, grown to hold `bytes`.
-    fn water_buffer(&mut self, bytes: u64) -> &wgpu::Buffer {
+    /// The particle buffer, grown to hold `bytes` (doubling, within the device's limits).
+    fn water_buffer(&mut self, bytes: u64) -> Result<&wgpu::Buffer> {
+        let limit = self
+            .ctx
+            .limits
+            .max_buffer_size
+            .min(self.ctx.limits.max_storage_buffer_binding_size);
+        if bytes > limit {
+            return Err(Error::run(format!(
+                "{bytes} bytes of particle sprites are more than this adapter's largest buffer ({limit} bytes)"
+            )));
+        }
         let fits = matches!(&self.water, Some((b, _)) if b.size() >= bytes);
         if !fits {
             let buf = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("render particles"),
-                size: bytes.next_power_of_two().max(256),
+                size: bytes.next_power_of_two().clamp(256, limit.max(256)),
                 usage: wgpu::BufferUsages::VERTEX
                     | wgpu::BufferUsages::STORAGE
                     | wgpu::BufferUsages::COPY_DST
@@ -418,7 +456,7 @@ impl Renderer {
             });
             self.water = Some((buf, 0));
         }
-        &self.water.as_ref().expect("a particle buffer").0
+        Ok(&self.water.as_ref().expect("a particle buffer").0)
     }
 
     /// The sprites of the last frame, read back (tests of the device-built ones).
@@ -524,21 +562,22 @@ impl Renderer {
             .write_buffer(&self.uniform, 0, bytemuck::bytes_of(&u));
     }
 
-    fn upload_water(&mut self, water: &[Instance]) {
+    fn upload_water(&mut self, water: &[Instance]) -> Result<()> {
         let bytes: &[u8] = bytemuck::cast_slice(water);
         if !water.is_empty() {
-            let buf = self.water_buffer(bytes.len() as u64).clone();
+            let buf = self.water_buffer(bytes.len() as u64)?.clone();
             self.ctx.queue.write_buffer(&buf, 0, bytes);
         }
         if let Some((_, count)) = &mut self.water {
             *count = water.len() as u32;
         }
+        Ok(())
     }
 
     /// Fixes the colour range and the attenuation from the first frame with water, from its
     /// (depth, speed) values.
     fn calibrate(&mut self, values: impl Iterator<Item = (f32, f32)>) {
-        if self.range.is_some() && self.attenuation.is_some() {
+        if self.calibrated() {
             return;
         }
         let (mut depths, mut hi) = (Vec::new(), 0.0f64);
@@ -570,7 +609,7 @@ impl Renderer {
         let drawn = match water {
             Water::Particles(p) => {
                 self.calibrate(p.iter().map(|i| (i.centre[3], i.extra[0])));
-                self.upload_water(p);
+                self.upload_water(p)?;
                 (!p.is_empty()).then_some(Drawn::Particles)
             }
             Water::Device(dp) => {
@@ -579,7 +618,7 @@ impl Renderer {
                         "device particles given to a renderer not prepared for them",
                     ));
                 }
-                self.water_buffer(instances::bytes(dp.count));
+                self.water_buffer(instances::bytes(dp.count))?;
                 if let Some((_, count)) = &mut self.water {
                     *count = dp.count;
                 }
@@ -654,11 +693,13 @@ impl Renderer {
                 &self.targets.colour_out,
                 self.stamps.as_ref().map(|(_, b)| b),
             );
-            ctx.queue.submit([enc.finish()]);
-            filtered
+            let submission = ctx.queue.submit([enc.finish()]);
+            (filtered, submission)
         })?;
+        let (filtered, submission) = filtered;
         let mask = ran.iter().fold(0u32, |m, p| m | 1 << pass_index(p));
-        self.readback.sent(slot, index, mask, filtered);
+        self.readback
+            .sent(slot, (index, submission), mask, filtered);
         Ok(())
     }
 
@@ -713,6 +754,9 @@ impl Renderer {
     /// Milliseconds per pass of a frame from its resolved timestamps (None for a pass that
     /// did not run, or without timestamps).
     pub fn pass_ms(&self, frame: &RenderedFrame) -> Vec<Option<f64>> {
+        if !self.timed() {
+            return vec![None; PASSES.len()];
+        }
         let period = self.ctx.queue.get_timestamp_period() as f64;
         let ticks = &frame.ticks;
         (0..PASSES.len())

@@ -46,6 +46,7 @@ enum State {
         index: u64,
         ran: u32,
         mapped: Arc<AtomicU8>,
+        submission: wgpu::SubmissionIndex,
     },
 }
 
@@ -67,7 +68,7 @@ pub struct Readback {
 }
 
 /// Bytes of the timestamps copied after the image.
-const STAMP_BYTES: u64 = 16 * super::PASSES.len() as u64;
+pub const STAMP_BYTES: u64 = 16 * super::PASSES.len() as u64;
 
 impl Readback {
     pub fn new(ctx: &GpuContext, width: u32, height: u32) -> Readback {
@@ -150,7 +151,13 @@ impl Readback {
     }
 
     /// Slot `k` was submitted: map it, to come back from [`Readback::poll`].
-    pub fn sent(&mut self, k: usize, index: u64, ran: u32, filtered: DepthImage) {
+    pub fn sent(
+        &mut self,
+        k: usize,
+        (index, submission): (u64, wgpu::SubmissionIndex),
+        ran: u32,
+        filtered: DepthImage,
+    ) {
         let mapped = Arc::new(AtomicU8::new(0));
         let flag = mapped.clone();
         self.slots[k]
@@ -159,7 +166,12 @@ impl Readback {
             .map_async(wgpu::MapMode::Read, move |r| {
                 flag.store(if r.is_ok() { MAPPED } else { FAILED }, Ordering::Release);
             });
-        self.slots[k].state = State::InFlight { index, ran, mapped };
+        self.slots[k].state = State::InFlight {
+            index,
+            ran,
+            mapped,
+            submission,
+        };
         self.order.push_back(k);
         self.last_filtered = filtered;
     }
@@ -178,14 +190,22 @@ impl Readback {
         Ok(std::mem::take(&mut self.done))
     }
 
+    /// Takes the frames that have come back; with `wait`, waits for the oldest one in flight
+    /// (only for its submission: the solver's later work on a shared device goes on).
     fn harvest(&mut self, ctx: &GpuContext, wait: bool) -> Result<()> {
-        let poll = if wait {
-            wgpu::PollType::Wait {
-                submission_index: None,
+        let oldest = self
+            .order
+            .front()
+            .and_then(|&k| match &self.slots[k].state {
+                State::InFlight { submission, .. } => Some(submission.clone()),
+                _ => None,
+            });
+        let poll = match oldest {
+            Some(index) if wait => wgpu::PollType::Wait {
+                submission_index: Some(index),
                 timeout: None,
-            }
-        } else {
-            wgpu::PollType::Poll
+            },
+            _ => wgpu::PollType::Poll,
         };
         ctx.device
             .poll(poll)
@@ -195,6 +215,7 @@ impl Readback {
                 index,
                 ran,
                 ref mapped,
+                ..
             } = self.slots[k].state
             else {
                 unreachable!("a slot in the ring's order is in flight");

@@ -144,7 +144,8 @@ impl Frames {
             b
         });
         Ok(Frames {
-            scene_end: end,
+            // The camera's orbit spans the scene's run, whatever `--until` or `--at` stop at.
+            scene_end: scene.spec.time.end,
             opts: opts.clone(),
             renderer,
             writer,
@@ -287,19 +288,36 @@ impl Output for Frames {
         self.report(video, png_ms)
     }
 
+    /// The next frame's number, and the colour range and attenuation (NaN: not fixed yet).
+    /// Frames still in the readback ring or the PNG queue at a hard kill are lost; a clean
+    /// stop finishes them first.
     fn save(&self) -> Vec<u8> {
-        self.next.to_le_bytes().to_vec()
+        let (range, attenuation) = self.renderer.calibration();
+        let [lo, hi] = range.unwrap_or([f64::NAN; 2]);
+        let mut b = self.next.to_le_bytes().to_vec();
+        for v in [lo, hi, attenuation.unwrap_or(f64::NAN)] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        b
     }
 
     fn check(&self, bytes: &[u8]) -> Result<()> {
-        <[u8; 8]>::try_from(bytes)
-            .map(|_| ())
-            .map_err(|_| Error::bad("checkpoint: the frames section is not a frame number"))
+        if bytes.len() == 32 {
+            Ok(())
+        } else {
+            Err(Error::bad(
+                "checkpoint: the frames section is not a frame number and a calibration",
+            ))
+        }
     }
 
     fn restore(&mut self, bytes: &[u8]) -> Result<()> {
         self.check(bytes)?;
-        self.next = u64::from_le_bytes(bytes.try_into().unwrap_or_default());
+        let word = |k: usize| <[u8; 8]>::try_from(&bytes[8 * k..8 * k + 8]).unwrap_or_default();
+        self.next = u64::from_le_bytes(word(0));
+        let f = |k| Some(f64::from_le_bytes(word(k))).filter(|v| v.is_finite());
+        let range = f(1).zip(f(2)).map(|(lo, hi)| [lo, hi]);
+        self.renderer.set_calibration(range, f(3));
         Ok(())
     }
 }
