@@ -125,6 +125,16 @@ fn bad_inputs_are_refused_with_located_messages() {
         case("negative spacing", GOOD.replace("spacing = 0.05", "spacing = -0.05"), vec!["bad.toml:6:11", "particles.spacing", "-0.05"]),
         case("TOML syntax", GOOD.replace("[time]", "[time"), vec!["bad.toml:7:"]),
         case(
+            "camera keyframes out of order",
+            format!("{GOOD}[render]\nkeyframe = [{{ t = 0.4, eye = [0.0, -1.0, 1.0], target = [1.0, 0.5, 0.0] }}, {{ t = 0.2, eye = [2.0, -1.0, 1.0], target = [1.0, 0.5, 0.0] }}]\n"),
+            vec!["bad.toml:14:", "render.keyframe", "0.2 is not after the keyframe before it"],
+        ),
+        case(
+            "a camera path and an orbit",
+            format!("{GOOD}[render]\norbit = 90.0\nkeyframe = [{{ t = 0.0, eye = [0.0, -1.0, 1.0], target = [1.0, 0.5, 0.0] }}]\n"),
+            vec!["render.keyframe", "replaces render.eye, render.target and render.orbit"],
+        ),
+        case(
             "missing DEM",
             GOOD.replace("kind = \"flat\"\nsize = [2.0, 1.0]\ncell = 0.05", "kind = \"file\"\npath = \"nowhere.asc\""),
             vec!["bad.toml:3:8", "nowhere.asc", "does not exist"],

@@ -62,12 +62,18 @@ fn fit_distance(points: &[DVec3], target: DVec3, back: DVec3, fov_y: f64, aspect
     1.05 * d
 }
 
-/// The camera over a run: a start pose and the angle it turns about the target by the end.
-#[derive(Debug, Clone, Copy)]
+/// The camera over a run: a start pose and the angle it turns about the target by the end, or
+/// a keyframed path.
+#[derive(Debug, Clone)]
 pub struct CameraRig {
     start: Camera,
     /// Radians about the vertical through the target, over the run.
     orbit: f64,
+    /// (fraction of the run, eye, target), in order; empty: the start pose and its orbit.
+    path: Vec<(f64, DVec3, DVec3)>,
+    /// The terrain box's centre and the radius of a sphere holding it, for a path camera's
+    /// near and far planes.
+    bounds: (DVec3, f64),
 }
 
 impl CameraRig {
@@ -106,7 +112,20 @@ impl CameraRig {
             .fold(0.0, f64::max)
             .max(1e-3);
         let d = eye.distance(target);
+        let centre = corners.iter().copied().sum::<DVec3>() / corners.len() as f64;
+        let box_radius = corners
+            .iter()
+            .map(|c| c.distance(centre))
+            .fold(1e-3, f64::max);
+        let end = scene.spec.time.end.max(1e-12);
+        let path = r
+            .keyframe
+            .iter()
+            .map(|k| (k.t / end, local(k.eye), local(k.target)))
+            .collect();
         CameraRig {
+            path,
+            bounds: (centre, box_radius),
             start: Camera {
                 eye,
                 target,
@@ -123,11 +142,16 @@ impl CameraRig {
         CameraRig {
             start: camera,
             orbit: 0.0,
+            path: vec![],
+            bounds: (camera.target, 1.0),
         }
     }
 
     /// The camera when the fraction `f` (0 … 1) of the run has passed.
     pub fn at(&self, f: f64) -> Camera {
+        if let Some(c) = self.on_path(f) {
+            return c;
+        }
         let a = self.orbit * f.clamp(0.0, 1.0);
         let c = self.start;
         let r = c.eye - c.target;
@@ -137,6 +161,33 @@ impl CameraRig {
             eye: c.target + turned,
             ..c
         }
+    }
+}
+
+impl CameraRig {
+    /// The keyframed camera at `f`, if there is a path.
+    fn on_path(&self, f: f64) -> Option<Camera> {
+        let p = &self.path;
+        let first = p.first()?;
+        let (eye, target) = match p.iter().position(|k| k.0 > f) {
+            None => (p[p.len() - 1].1, p[p.len() - 1].2),
+            Some(0) => (first.1, first.2),
+            Some(k) => {
+                let (a, b) = (p[k - 1], p[k]);
+                let s = (f - a.0) / (b.0 - a.0);
+                (a.1.lerp(b.1, s), a.2.lerp(b.2, s))
+            }
+        };
+        let (centre, radius) = self.bounds;
+        let d = eye.distance(centre);
+        let far = d + radius;
+        Some(Camera {
+            eye,
+            target,
+            fov_y: self.start.fov_y,
+            near: (d - radius).max(far * 1e-4),
+            far,
+        })
     }
 }
 
@@ -157,17 +208,35 @@ mod tests {
     }
 
     #[test]
+    fn a_keyframed_camera_passes_through_its_keys_and_holds_outside_them() {
+        let key = |f: f64, x: f64| (f, DVec3::new(x, 0.0, 10.0), DVec3::new(x, 5.0, 0.0));
+        let mut rig = CameraRig::fixed(Camera {
+            eye: DVec3::new(0.0, -10.0, 10.0),
+            target: DVec3::ZERO,
+            fov_y: 0.7,
+            near: 0.1,
+            far: 100.0,
+        });
+        rig.path = vec![key(0.2, 0.0), key(0.6, 40.0)];
+        assert_eq!(rig.at(0.0).eye, rig.at(0.2).eye);
+        let near = |a: DVec3, b: DVec3| (a - b).length() < 1e-9;
+        assert!(near(rig.at(0.4).eye, DVec3::new(20.0, 0.0, 10.0)));
+        assert!(near(rig.at(0.4).target, DVec3::new(20.0, 5.0, 0.0)));
+        assert_eq!(rig.at(1.0).eye, DVec3::new(40.0, 0.0, 10.0));
+        let c = rig.at(0.5);
+        assert!(c.near > 0.0 && c.far > c.near && c.view().is_finite());
+    }
+
+    #[test]
     fn an_orbit_keeps_the_distance_and_height_and_turns_by_its_angle() {
-        let rig = CameraRig {
-            start: Camera {
-                eye: DVec3::new(10.0, 0.0, 5.0),
-                target: DVec3::ZERO,
-                fov_y: 0.7,
-                near: 0.1,
-                far: 100.0,
-            },
-            orbit: std::f64::consts::FRAC_PI_2,
-        };
+        let mut rig = CameraRig::fixed(Camera {
+            eye: DVec3::new(10.0, 0.0, 5.0),
+            target: DVec3::ZERO,
+            fov_y: 0.7,
+            near: 0.1,
+            far: 100.0,
+        });
+        rig.orbit = std::f64::consts::FRAC_PI_2;
         let c = rig.at(1.0);
         assert!(
             (c.eye - DVec3::new(0.0, 10.0, 5.0)).length() < 1e-12,

@@ -404,6 +404,40 @@ fn check_numbers(spec: &SceneSpec, ctx: &Ctx) -> Result<()> {
     if r.eye.is_some() && r.eye == r.target {
         return Err(ctx.at("render.eye", "the eye and the target are the same point"));
     }
+    if !r.keyframe.is_empty() && (r.eye.is_some() || r.target.is_some() || r.orbit != 0.0) {
+        return Err(ctx.at(
+            "render.keyframe",
+            "a camera path replaces render.eye, render.target and render.orbit: give one or the other",
+        ));
+    }
+    for (k, f) in r.keyframe.iter().enumerate() {
+        let at = format!("render.keyframe.{k}");
+        if !f.t.is_finite() || f.t < 0.0 {
+            return Err(ctx.at(
+                &format!("{at}.t"),
+                format!("{} must be a time of zero or more seconds", f.t),
+            ));
+        }
+        if k > 0 && f.t <= r.keyframe[k - 1].t {
+            return Err(ctx.at(
+                &format!("{at}.t"),
+                format!(
+                    "{} is not after the keyframe before it (t = {})",
+                    f.t,
+                    r.keyframe[k - 1].t
+                ),
+            ));
+        }
+        if f.eye.iter().chain(&f.target).any(|c| !c.is_finite()) {
+            return Err(ctx.at(&at, "eye and target must be three finite numbers each"));
+        }
+        if f.eye == f.target {
+            return Err(ctx.at(
+                &format!("{at}.eye"),
+                "the eye and the target are the same point",
+            ));
+        }
+    }
     if r.filter_iterations > 50 {
         return Err(ctx.at(
             "render.filter_iterations",

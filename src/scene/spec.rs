@@ -538,6 +538,20 @@ pub struct RenderSpec {
     /// Frames per second of the assembled video.
     #[serde(default = "d_fps")]
     pub fps: f64,
+    /// A camera path instead of `eye`/`target`/`orbit`: the camera passes through each
+    /// keyframe's eye and target at its simulated time, linearly in between, and holds before
+    /// the first and after the last.
+    #[serde(default)]
+    pub keyframe: Vec<KeyframeSpec>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KeyframeSpec {
+    /// Simulated time (s).
+    pub t: f64,
+    pub eye: [f64; 3],
+    pub target: [f64; 3],
 }
 
 fn d_fov() -> f64 {
