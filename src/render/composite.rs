@@ -23,29 +23,8 @@ impl CompositePass {
         );
         let layout = pipeline.get_bind_group_layout(0);
         let reading = [DepthImage::Raw, DepthImage::Ping, DepthImage::Pong].map(|src| {
-            let view = |v| wgpu::BindingResource::TextureView(v);
-            ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("composite"),
-                layout: &layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: uniform.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: view(&t.colour),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: view(t.depth_view(src)),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 3,
-                        resource: view(&t.thickness),
-                    },
-                ],
-            })
+            let views = [&t.colour, t.depth_view(src), &t.thickness];
+            passes::uniform_and_textures(ctx, &layout, uniform, &views)
         });
         CompositePass {
             pipeline,

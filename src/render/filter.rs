@@ -64,22 +64,8 @@ impl FilterPass {
             let l = Some(&pipeline_layout);
             passes::fullscreen(ctx, "render/filter.wgsl", e, WATER_DEPTH_FORMAT, l)
         });
-        let reading = [DepthImage::Raw, DepthImage::Ping, DepthImage::Pong].map(|src| {
-            ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("filter"),
-                layout: &layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: uniform.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: wgpu::BindingResource::TextureView(t.depth_view(src)),
-                    },
-                ],
-            })
-        });
+        let reading = [DepthImage::Raw, DepthImage::Ping, DepthImage::Pong]
+            .map(|src| passes::uniform_and_textures(ctx, &layout, uniform, &[t.depth_view(src)]));
         FilterPass {
             pipelines,
             reading,

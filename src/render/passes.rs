@@ -160,12 +160,31 @@ pub fn uniform_group(
     pipeline: &wgpu::RenderPipeline,
     uniform: &wgpu::Buffer,
 ) -> wgpu::BindGroup {
+    uniform_and_textures(ctx, &pipeline.get_bind_group_layout(0), uniform, &[])
+}
+
+/// A bind group of the frame's uniform (binding 0) and `textures` (bindings 1, 2, …).
+pub fn uniform_and_textures(
+    ctx: &GpuContext,
+    layout: &wgpu::BindGroupLayout,
+    uniform: &wgpu::Buffer,
+    textures: &[&wgpu::TextureView],
+) -> wgpu::BindGroup {
+    let entries: Vec<wgpu::BindGroupEntry> = std::iter::once(uniform.as_entire_binding())
+        .chain(
+            textures
+                .iter()
+                .map(|v| wgpu::BindingResource::TextureView(v)),
+        )
+        .enumerate()
+        .map(|(k, resource)| wgpu::BindGroupEntry {
+            binding: k as u32,
+            resource,
+        })
+        .collect();
     ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: None,
-        layout: &pipeline.get_bind_group_layout(0),
-        entries: &[wgpu::BindGroupEntry {
-            binding: 0,
-            resource: uniform.as_entire_binding(),
-        }],
+        layout,
+        entries: &entries,
     })
 }

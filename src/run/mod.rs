@@ -256,7 +256,11 @@ pub fn run(
     let record = RunRecord::new(&dir, scene, backend, opts, end);
     let mut progress = Progress::after(checkpoint.as_ref());
     let events = RefCell::new(events);
-    let device = backend.device_particles();
+    // Only a run that renders draws from the backend's device buffers.
+    let device = opts
+        .frames
+        .as_ref()
+        .and_then(|_| backend.device_particles());
     let mut outputs = match outputs::standard(scene, &dir, opts, &events, device) {
         Ok(o) => o,
         Err(e) => {
