@@ -161,11 +161,31 @@ pub enum Command {
         /// Directory holding the validation scenes.
         #[arg(long, default_value = "scenes")]
         scenes: PathBuf,
-        #[arg(long, value_enum, default_value = "auto")]
-        backend: BackendChoice,
-        #[arg(long, default_value = "out")]
+        /// Backends, comma-separated; `auto` is the CPU and, where an adapter can run the
+        /// solver, the GPU.
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "auto")]
+        backend: Vec<BackendChoice>,
+        /// Parameter sets, comma-separated: freshet's defaults and the paper's Table 1.
+        #[arg(
+            long,
+            value_enum,
+            value_delimiter = ',',
+            default_value = "freshet,paper"
+        )]
+        model: Vec<crate::validation::sweep::Model>,
+        /// Only these cases (ritter, stoker, thacker_radial, thacker_planar, lake_immersed,
+        /// lake_emerged), comma-separated.
+        #[arg(long, value_delimiter = ',')]
+        case: Vec<String>,
+        /// The reduced sweep CI runs: freshet's defaults at twice and once each scene's
+        /// spacing (the full sweep adds half), the paper's set at the scene's own only (the
+        /// full sweep: four, two and one times).
+        #[arg(long)]
+        quick: bool,
+        /// Directory for report.md, results.csv, validate.json and the plots.
+        #[arg(long, default_value = "out/validate")]
         out: PathBuf,
-        /// Write the report as JSON to this file too.
+        /// Write the results as JSON to this file too.
         #[arg(long)]
         json: Option<PathBuf>,
     },

@@ -66,9 +66,24 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Some(Command::Validate {
             scenes,
             backend,
+            model,
+            case,
+            quick,
             out,
             json,
-        }) => crate::validation::cmd_validate(&scenes, &out, json.as_deref(), backend),
+        }) => {
+            let req = crate::validation::Request {
+                scenes,
+                out,
+                json,
+                quick,
+                backends: backend,
+                models: model,
+                cases: case,
+            };
+            let command = std::env::args().collect::<Vec<_>>().join(" ");
+            crate::validation::cmd_validate(&req, command)
+        }
     }
 }
 

@@ -106,6 +106,11 @@ fn write_fixture_dems(dir: &Path) {
     std::fs::write(dir.join("noelev.npz"), npz(&[("dx", "()", &one)])).unwrap();
     let row: Vec<u8> = (0..4).flat_map(|v| (v as f64).to_le_bytes()).collect();
     std::fs::write(dir.join("flat.npz"), npz(&[("elevation", "(4,)", &row)])).unwrap();
+    std::fs::write(
+        dir.join("flatgrid.npz"),
+        npz(&[("elevation", "(2, 2)", &row)]),
+    )
+    .unwrap();
 }
 
 fn case(name: &'static str, scene: String, expect: Vec<&'static str>) -> Case {
@@ -117,9 +122,10 @@ fn case(name: &'static str, scene: String, expect: Vec<&'static str>) -> Case {
     }
 }
 
-#[test]
-fn bad_inputs_are_refused_with_located_messages() {
-    let cases = vec![
+/// Bad scenes and flags whose message must give the place: file:line:col, the file, the flag or
+/// the key.
+fn located_cases() -> Vec<Case> {
+    vec![
         case("unknown key", GOOD.replace("spacing = 0.05", "spacing = 0.05\nspacin = 1"), vec!["bad.toml:7:1", "unknown field `spacin`"]),
         case("wrong type", GOOD.replace("depth = 0.05", "depth = \"deep\""), vec!["bad.toml:12:9", "expected"]),
         case("negative spacing", GOOD.replace("spacing = 0.05", "spacing = -0.05"), vec!["bad.toml:6:11", "particles.spacing", "-0.05"]),
@@ -175,7 +181,12 @@ fn bad_inputs_are_refused_with_located_messages() {
         Case { name: "--set negative", scene: GOOD.into(), extra: vec!["--set", "water.0.depth=-1"], expect: vec!["--set water.0.depth=-1", "water[0].depth"] },
         Case { name: "--until negative", scene: GOOD.into(), extra: vec!["--until=-1"], expect: vec!["--until -1"] },
         Case { name: "data: without FRESHET_DATA", scene: GOOD.replace("kind = \"flat\"\nsize = [2.0, 1.0]\ncell = 0.05", "kind = \"file\"\npath = \"data:terrain/zh_dem_25.tif\""), extra: vec![], expect: vec!["bad.toml:3:8", "FRESHET_DATA"] },
-    ];
+    ]
+}
+
+#[test]
+fn bad_inputs_are_refused_with_located_messages() {
+    let cases = located_cases();
     // "Located": each case expects the place of the error: file:line:col, the file, the
     // flag, or the key.
     for c in &cases {
@@ -570,7 +581,9 @@ fn malformed_inputs_of_every_kind_are_refused() {
         case("PNG without height_scale", terrain("grey.png"), vec!["grey.png", "height_scale"]),
         case("PNG in colour", terrain("rgb.png").replace("path = \"rgb.png\"", "path = \"rgb.png\"\nheight_scale = 0.1\ncell = 1.0"), vec!["rgb.png", "greyscale"]),
         case("truncated GeoTIFF", terrain("cut.tif"), vec!["cut.tif"]),
-        case("npz without elevation", terrain("noelev.npz"), vec!["noelev.npz", "elevation"]),
+        case("npz without elevation", terrain("noelev.npz"), vec!["noelev.npz", "no elevation array", "the archive holds 'dx'"]),
+        case("npz array named but absent", terrain("noelev.npz").replace("path = \"noelev.npz\"", "path = \"noelev.npz\"\narray = \"heights\""), vec!["noelev.npz", "no array 'heights'", "'dx'"]),
+        case("npz elevation without geometry", terrain("flatgrid.npz"), vec!["flatgrid.npz", "no grid geometry", "lon/lat"]),
         case("npz elevation not 2-D", terrain("flat.npz"), vec!["flat.npz", "2-D"]),
         case("DEM of unknown format", terrain("dem.xyz"), vec!["dem.xyz"]),
         Case { name: "--set unknown key", scene: GOOD.into(), extra: vec!["--set", "particles.spacingg=0.1"], expect: vec!["spacingg"] },
@@ -581,7 +594,7 @@ fn malformed_inputs_of_every_kind_are_refused() {
     eprintln!(
         "{} malformed inputs here, {} in bad_inputs_are_refused_with_located_messages",
         cases.len(),
-        21
+        located_cases().len()
     );
     for c in &cases {
         assert_refused(c);

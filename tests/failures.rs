@@ -455,6 +455,7 @@ fn validate_refuses_dam_breaks_of_another_shape() {
             "{what}: {err}"
         );
         assert!(!err.contains("panicked"), "{what}: {err}");
+        assert!(!dir.path().join("v").exists(), "{what}: wrote v/");
     }
 }
 

@@ -113,3 +113,128 @@ fn merewether_scene_loads_and_steps() {
         st.volume_in
     );
 }
+
+fn f8(v: &[f64]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+fn write_npz(
+    dir: &std::path::Path,
+    name: &str,
+    arrays: &[(&str, &str, Vec<u8>)],
+) -> std::path::PathBuf {
+    let files: Vec<(&str, Vec<u8>)> = arrays
+        .iter()
+        .map(|(n, shape, body)| (*n, common::npy("<f8", shape, body)))
+        .collect();
+    let p = dir.join(name);
+    std::fs::write(&p, common::npz(&files)).unwrap();
+    p
+}
+
+/// `.npz` files as other tools write them: the common `lon`/`lat` coordinate-vector layout (cell
+/// centres, latitude north first or south first) and `x`/`y` in metres; an archive without a known
+/// elevation array is refused with the arrays it holds.
+#[test]
+fn npz_with_coordinate_vectors_and_other_array_names() {
+    let dir = tempfile::tempdir().unwrap();
+    // Rows of 3 × 2 elevations; row 0 is the first latitude.
+    let z = f8(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+    let lon = f8(&[10.0, 10.01, 10.02]);
+    for (lat, north_first) in [(f8(&[45.01, 45.0]), true), (f8(&[45.0, 45.01]), false)] {
+        let p = write_npz(
+            dir.path(),
+            "lonlat.npz",
+            &[
+                ("z", "(2, 3)", z.clone()),
+                ("lon", "(3,)", lon.clone()),
+                ("lat", "(2,)", lat),
+            ],
+        );
+        let hf = read_dem(&p, &DemOptions::default()).unwrap();
+        assert_eq!((hf.nx, hf.ny), (3, 2));
+        // 0.01° at 45° N: 787 m east, 1106 m north.
+        assert!(
+            (hf.dx - 0.01 * 111_320.0 * 45.005f64.to_radians().cos()).abs() < 1.0,
+            "{}",
+            hf.dx
+        );
+        assert!((hf.dy - 1105.74).abs() < 0.1, "{}", hf.dy);
+        // The south-west cell holds the first value of the southern row.
+        let sw = if north_first { 4.0 } else { 1.0 };
+        assert_eq!(hf.z[0], sw, "north first: {north_first}");
+    }
+    // Projected metres as x/y vectors: the origin is the corner of the first cell.
+    let p = write_npz(
+        dir.path(),
+        "xy.npz",
+        &[
+            ("elevation", "(2, 3)", z.clone()),
+            ("x", "(3,)", f8(&[1005.0, 1015.0, 1025.0])),
+            ("y", "(2,)", f8(&[2005.0, 2015.0])),
+        ],
+    );
+    let hf = read_dem(&p, &DemOptions::default()).unwrap();
+    assert_eq!((hf.dx, hf.dy), (10.0, 10.0));
+    assert!(
+        (hf.origin - DVec2::new(1000.0, 2000.0)).length() < 1e-9,
+        "{}",
+        hf.origin
+    );
+    // Refusals name the file and what was found.
+    type Arrays<'a> = Vec<(&'a str, &'a str, Vec<u8>)>;
+    let cases: Vec<(&str, Arrays, DemOptions, Vec<&str>)> = vec![
+        (
+            "unknown names",
+            vec![
+                ("topography", "(2, 3)", z.clone()),
+                ("lon", "(3,)", lon.clone()),
+            ],
+            DemOptions::default(),
+            vec!["no elevation array", "'lon', 'topography'", "terrain.array"],
+        ),
+        (
+            "named array missing",
+            vec![("z", "(2, 3)", z.clone())],
+            DemOptions {
+                array: Some("heights".into()),
+                ..Default::default()
+            },
+            vec!["no array 'heights'", "'z'"],
+        ),
+        (
+            "no geometry",
+            vec![("z", "(2, 3)", z.clone())],
+            DemOptions::default(),
+            vec!["no grid geometry", "lon/lat"],
+        ),
+        (
+            "uneven longitudes",
+            vec![
+                ("z", "(2, 3)", z.clone()),
+                ("lon", "(3,)", f8(&[10.0, 10.01, 10.05])),
+                ("lat", "(2,)", f8(&[45.0, 45.01])),
+            ],
+            DemOptions::default(),
+            vec!["'lon' is not evenly spaced", "entries 0 and 1"],
+        ),
+        (
+            "vector of the wrong length",
+            vec![
+                ("z", "(2, 3)", z.clone()),
+                ("lon", "(3,)", lon.clone()),
+                ("lat", "(3,)", f8(&[45.0, 45.01, 45.02])),
+            ],
+            DemOptions::default(),
+            vec!["'lat' has shape [3]", "2 rows"],
+        ),
+    ];
+    for (what, arrays, opts, said) in cases {
+        let p = write_npz(dir.path(), "bad.npz", &arrays);
+        let e = read_dem(&p, &opts).unwrap_err().to_string();
+        assert!(e.contains("bad.npz"), "{what}: {e}");
+        for s in said {
+            assert!(e.contains(s), "{what}: '{s}' not in: {e}");
+        }
+    }
+}

@@ -306,14 +306,31 @@ pub fn read_png(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
     Ok(hf)
 }
 
-/// NumPy `.npz` (the matplotlib Jacksboro sample): an elevation array (row 0 = north) and scalar
-/// `dx`, `dy`, `xmin`, `ymin`. Geographic grids (|xmin| ≤ 180 and dx < 0.1) are converted to
-/// metres at the grid's mean latitude (111 320 m · cos φ per degree east, 110 574 m north).
+/// NumPy `.npz`: a 2-D elevation array (`terrain.array`, else the first of
+/// [`ELEVATION_NAMES`] present) and its geometry, either as scalars `dx`, `dy`, `xmin`, `ymin`
+/// with row 0 north (the matplotlib Jacksboro sample), or as coordinate vectors of the cell
+/// centres, `lon`/`lat` (or `longitude`/`latitude`, `x`/`y`), in either row order. Geographic
+/// grids (|x| ≤ 180 and a step under 0.1) are converted to metres at the grid's mean latitude
+/// (111 320 m · cos φ per degree east, 110 574 m north). A missing array is refused with the
+/// arrays the archive holds.
 pub fn read_npz(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
     let p = path.display();
     let file = std::fs::File::open(path).map_err(|e| Error::input_io(path, e))?;
     let mut zip = zip::ZipArchive::new(file)
         .map_err(|e| Error::bad(format!("{p}: not a readable .npz (zip) archive: {e}")))?;
+    let names: Vec<String> = zip
+        .file_names()
+        .map(|n| n.trim_end_matches(".npy").to_string())
+        .collect();
+    let found = || {
+        let mut n: Vec<String> = names.iter().map(|n| format!("'{n}'")).collect();
+        n.sort();
+        match n.is_empty() {
+            true => "the archive holds no arrays".to_string(),
+            false => format!("the archive holds {}", n.join(", ")),
+        }
+    };
+    let has = |n: &str| names.iter().any(|m| m == n);
     let mut read = |name: &str| -> Result<Npy> {
         let mut f = zip
             .by_name(&format!("{name}.npy"))
@@ -323,7 +340,26 @@ pub fn read_npz(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
             .map_err(|e| Error::bad(format!("{p}: array '{name}': {e}")))?;
         Npy::parse(&bytes).map_err(|e| Error::bad(format!("{p}: array '{name}': {e}")))
     };
-    let array = opts.array.clone().unwrap_or_else(|| "elevation".into());
+    let array = match &opts.array {
+        Some(a) if has(a) => a.clone(),
+        Some(a) => {
+            return Err(Error::bad(format!(
+                "{p}: no array '{a}' (terrain.array); {}",
+                found()
+            )))
+        }
+        None => ELEVATION_NAMES
+            .iter()
+            .find(|n| has(n))
+            .map(|n| n.to_string())
+            .ok_or_else(|| {
+                Error::bad(format!(
+                    "{p}: no elevation array (looked for {}); {}; name it with terrain.array",
+                    ELEVATION_NAMES.join(", "),
+                    found()
+                ))
+            })?,
+    };
     let elev = read(&array)?;
     if elev.shape.len() != 2 {
         return Err(Error::bad(format!(
@@ -331,17 +367,53 @@ pub fn read_npz(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
             elev.shape
         )));
     }
+    let (ny, nx) = (elev.shape[0], elev.shape[1]);
+    check_grid_size(nx, ny, &format!("{p}: array '{array}'"))?;
     let scalar = |a: Npy, n: &str| -> Result<f64> {
         a.data
             .first()
             .copied()
             .ok_or_else(|| Error::bad(format!("{p}: array '{n}' is empty")))
     };
-    let dx = scalar(read("dx")?, "dx")?;
-    let dy = scalar(read("dy")?, "dy")?;
-    let xmin = scalar(read("xmin")?, "xmin")?;
-    let ymin = scalar(read("ymin")?, "ymin")?;
-    let (ny, nx) = (elev.shape[0], elev.shape[1]);
+    // (cell sizes, south-west corner, whether row 0 is north)
+    let (dx, dy, xmin, ymin, north_first) = if ["dx", "dy", "xmin", "ymin"].iter().all(|n| has(n)) {
+        let dx = scalar(read("dx")?, "dx")?;
+        let dy = scalar(read("dy")?, "dy")?;
+        (
+            dx,
+            dy,
+            scalar(read("xmin")?, "xmin")?,
+            scalar(read("ymin")?, "ymin")?,
+            true,
+        )
+    } else if let Some((xn, yn)) = COORDINATE_NAMES.iter().find(|(x, y)| has(x) && has(y)) {
+        let (xs, ys) = (read(xn)?, read(yn)?);
+        let (x0, dx) = uniform_axis(&xs, xn, nx, &format!("{p}"), "columns")?;
+        let (y0, dy) = uniform_axis(&ys, yn, ny, &format!("{p}"), "rows")?;
+        // Centres to the corner; a decreasing latitude means row 0 is north.
+        let ymin = if dy < 0.0 {
+            y0 + dy * (ny as f64 - 0.5)
+        } else {
+            y0 - 0.5 * dy
+        };
+        (
+            dx.abs(),
+            dy.abs(),
+            x0.min(x0 + dx * (nx as f64 - 1.0)) - 0.5 * dx.abs(),
+            ymin,
+            dy < 0.0,
+        )
+    } else {
+        return Err(Error::bad(format!(
+            "{p}: no grid geometry for '{array}': give scalars dx, dy, xmin, ymin or coordinate vectors lon/lat (longitude/latitude, x/y); {}",
+            found()
+        )));
+    };
+    if !(dx > 0.0 && dy > 0.0 && dx.is_finite() && dy.is_finite()) {
+        return Err(Error::bad(format!(
+            "{p}: cell size {dx} × {dy}: must be positive"
+        )));
+    }
     let (mut dxm, mut dym, mut origin) = (dx, dy, DVec2::new(xmin, ymin));
     if xmin.abs() <= 180.0 && dx < 0.1 {
         let lat = (ymin + 0.5 * ny as f64 * dy).to_radians();
@@ -349,16 +421,49 @@ pub fn read_npz(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
         dym = dy * 110_574.0;
         origin = DVec2::ZERO;
     }
-    check_grid_size(nx, ny, &format!("{p}: array '{array}'"))?;
     let mut hf = Heightfield::from_fn(nx, ny, dxm, dym, |_, _| 0.0);
     hf.origin = origin;
     for r in 0..ny {
+        let row = if north_first { ny - 1 - r } else { r };
         for i in 0..nx {
             let k = if elev.fortran { i * ny + r } else { r * nx + i };
-            hf.z[(ny - 1 - r) * nx + i] = elev.data[k];
+            hf.z[row * nx + i] = elev.data[k];
         }
     }
     Ok(hf)
+}
+
+/// The elevation arrays an `.npz` is searched for, in order.
+pub const ELEVATION_NAMES: [&str; 7] = ["elevation", "z", "elev", "dem", "height", "topo", "data"];
+
+/// Coordinate-vector pairs (x, y) of an `.npz`'s cell centres, in order.
+const COORDINATE_NAMES: [(&str, &str); 3] = [("lon", "lat"), ("longitude", "latitude"), ("x", "y")];
+
+/// A 1-D coordinate vector of `n` evenly spaced cell centres: (first, step). The step may be
+/// negative (north first).
+fn uniform_axis(v: &Npy, name: &str, n: usize, p: &str, what: &str) -> Result<(f64, f64)> {
+    if v.shape.len() != 1 || v.data.len() != n {
+        return Err(Error::bad(format!(
+            "{p}: coordinate vector '{name}' has shape {:?}; the elevations have {n} {what}",
+            v.shape
+        )));
+    }
+    if n < 2 {
+        return Err(Error::bad(format!(
+            "{p}: coordinate vector '{name}' has one value: the cell size cannot be read from it"
+        )));
+    }
+    let step = (v.data[n - 1] - v.data[0]) / (n - 1) as f64;
+    for (k, w) in v.data.windows(2).enumerate() {
+        let d = w[1] - w[0];
+        if !(d.is_finite() && (d - step).abs() <= 1e-6 * step.abs()) || step == 0.0 {
+            return Err(Error::bad(format!(
+                "{p}: coordinate vector '{name}' is not evenly spaced: step {d} between entries {k} and {} against {step} on average",
+                k + 1
+            )));
+        }
+    }
+    Ok((v.data[0], step))
 }
 
 /// A parsed `.npy` array of any numeric dtype, as f64 (read by npyz).
