@@ -15,6 +15,21 @@ fn validate(dir: &Path, args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// The quick sweep of Ritter alone on the CPU into `v/`.
+fn quick_ritter(dir: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "--quick",
+        "--case",
+        "ritter",
+        "--backend",
+        "cpu",
+        "--out",
+        "v",
+    ];
+    args.extend(extra);
+    validate(dir, &args)
+}
+
 /// A copy of the shipped scenes in a temporary directory, `edit` applied to one of them.
 fn scenes_with(file: &str, edit: impl Fn(String) -> String) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
@@ -47,18 +62,7 @@ fn csv_rows(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
 #[test]
 fn quick_sweep_writes_the_report_tables_and_plots() {
     let dir = scenes_with("ritter.toml", |t| t);
-    let o = validate(
-        dir.path(),
-        &[
-            "--quick",
-            "--case",
-            "ritter",
-            "--backend",
-            "cpu",
-            "--out",
-            "v",
-        ],
-    );
+    let o = quick_ritter(dir.path(), &[]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(0), "{err}");
     let v = dir.path().join("v");
@@ -124,20 +128,7 @@ fn a_model_made_wrong_fails_its_limits() {
     let dir = scenes_with("ritter.toml", |t| {
         format!("{t}\n[friction]\nmanning = 0.05\n")
     });
-    let o = validate(
-        dir.path(),
-        &[
-            "--quick",
-            "--case",
-            "ritter",
-            "--backend",
-            "cpu",
-            "--model",
-            "freshet",
-            "--out",
-            "v",
-        ],
-    );
+    let o = quick_ritter(dir.path(), &["--model", "freshet"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("validation checks failed"), "{err}");

@@ -57,6 +57,28 @@ fn grid_size(n: usize) -> (usize, usize, u32, u32) {
     (rows, cols, PANEL.0 * cols as u32, PANEL.1 * rows as u32)
 }
 
+/// The series' legend, in the panel's upper right.
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> Drawn
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 12))
+        .draw()?;
+    Ok(())
+}
+
+/// A legend entry's line in `colour`.
+fn swatch(colour: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+}
+
 fn draw_error_vs_time<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, rows: &[Row]) -> Drawn
 where
     DB::ErrorType: 'static,
@@ -120,19 +142,16 @@ where
             let xy: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.1)).collect();
             let label = format!("{} on {backend}", model.label());
             let line = colour.stroke_width(2);
-            let legend = move |(x, y): (i32, i32)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
-            };
             if dashed {
                 chart
                     .draw_series(DashedLineSeries::new(xy.clone(), 6, 4, line))?
                     .label(label)
-                    .legend(legend);
+                    .legend(swatch(colour));
             } else {
                 chart
                     .draw_series(LineSeries::new(xy.clone(), line))?
                     .label(label)
-                    .legend(legend);
+                    .legend(swatch(colour));
             }
             chart.draw_series(xy.iter().map(|&p| Circle::new(p, 4, colour.filled())))?;
             // Each point named by its spacing.
@@ -144,13 +163,7 @@ where
                 )
             }))?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 12))
-            .draw()?;
+        legend(&mut chart)?;
     }
     root.present()?;
     Ok(())
@@ -223,7 +236,7 @@ where
                 BLACK.stroke_width(2),
             ))?
             .label("exact")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+            .legend(swatch(BLACK));
         for t in shown {
             let (colour, _) = style(t.model, &t.backend);
             chart
@@ -235,17 +248,9 @@ where
                     colour.stroke_width(1),
                 ))?
                 .label(format!("{}, Δx {}", t.model.label(), t.spacing))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
-                });
+                .legend(swatch(colour));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 12))
-            .draw()?;
+        legend(&mut chart)?;
     }
     root.present()?;
     Ok(())

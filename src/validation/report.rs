@@ -103,7 +103,7 @@ pub fn markdown(h: &Header, rows: &[Row], conv: &[Convergence]) -> String {
     );
 
     s.push_str("## 1. freshet's defaults against the paper's parameters\n\n");
-    s.push_str("At each scene's own spacing. The paper's set: poly6/spiky kernels, eq 10 smoothing, gas law k = 10 with ρ0 = ρw × the deepest initial water (Table 1's ρ0 = m/r0²), Müller's μ = 0.1, the analytic bed term, dt = 0.02 s sub-stepped to the CFL bound where it breaks it.\n\n");
+    s.push_str("At each scene's own spacing. The paper's set: poly6/spiky kernels, eq 10 smoothing, gas law k = 10 with ρ0 = ρw × the deepest initial water (Table 1's ρ0 = m/r0²), Müller's μ = 0.1, the analytic bed term, dt = 0.02 s sub-stepped to the CFL bound where it breaks it, no mass balancing.\n\n");
     s.push_str("| case | at | backend | L1 freshet | L1 paper | front/shore error freshet (m) | paper (m) | max speed freshet (m/s) | paper (m/s) | wall freshet (s) | paper (s) | paper run |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for f in rows
         .iter()
