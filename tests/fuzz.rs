@@ -60,13 +60,14 @@ fn apply(text: &str, edits: &[(prop::sample::Index, usize, usize)]) -> String {
     chars.into_iter().collect()
 }
 
-/// A runner for `cases` cases (times `FRESHET_FUZZ_SCALE`, default 1, for a longer hunt),
-/// from a fixed seed, so CI runs the same cases every time.
+/// A runner for `cases` cases (times `FRESHET_FUZZ_SCALE`, default 5, for a longer hunt),
+/// from a fixed seed, so CI runs the same cases every time. At scale 1 the scene hunt missed a
+/// panic (a 1e20 m spacing asking for 1e20 bed-smoothing weights) that scale 20 found.
 fn runner(cases: u32) -> TestRunner {
     let scale: u32 = std::env::var("FRESHET_FUZZ_SCALE")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(1);
+        .unwrap_or(5);
     let config = Config {
         cases: cases * scale,
         failure_persistence: None,

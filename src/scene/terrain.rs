@@ -134,8 +134,10 @@ impl Heightfield {
     /// narrower than the kernel cannot be represented by the particles' depth, so a lake at rest
     /// over them cannot be balanced; over the smoothed bed it can. The NoData mask is kept.
     pub fn smoothed(&self, radius: f64) -> Heightfield {
-        let weights = |cell: f64| -> Vec<f64> {
-            let reach = (radius / cell).floor() as usize;
+        // Weights beyond the grid's own length would never be read: a radius far above the
+        // grid (a huge spacing) must not ask for them.
+        let weights = |cell: f64, n: usize| -> Vec<f64> {
+            let reach = (radius / cell).floor().min(n as f64) as usize;
             (0..=reach)
                 .map(|k| {
                     let q = k as f64 * cell / radius;
@@ -167,12 +169,20 @@ impl Heightfield {
                 out
             };
         let nx = self.nx;
-        let along_x = pass(&self.z, self.nx, self.ny, &weights(self.dx), &|k, line| {
-            line * nx + k
-        });
-        let z = pass(&along_x, self.ny, self.nx, &weights(self.dy), &|k, line| {
-            k * nx + line
-        });
+        let along_x = pass(
+            &self.z,
+            self.nx,
+            self.ny,
+            &weights(self.dx, self.nx),
+            &|k, line| line * nx + k,
+        );
+        let z = pass(
+            &along_x,
+            self.ny,
+            self.nx,
+            &weights(self.dy, self.ny),
+            &|k, line| k * nx + line,
+        );
         Heightfield { z, ..self.clone() }
     }
 
@@ -301,6 +311,18 @@ fn lattice(i: i64, j: i64, seed: u64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A smoothing radius far above the grid (the fuzzed scene had a spacing of 1e20 m) flattens
+    /// the terrain to its mean instead of asking for 1e20 weights ("capacity overflow").
+    #[test]
+    fn a_radius_far_above_the_grid_flattens_without_overflow() {
+        let hf = Heightfield::from_fn(4, 3, 1.0, 1.0, |x, y| x + 10.0 * y);
+        let flat = hf.smoothed(1e20);
+        let mean = hf.z.iter().sum::<f64>() / hf.z.len() as f64;
+        for z in &flat.z {
+            assert!((z - mean).abs() < 1e-9, "{z} against {mean}");
+        }
+    }
 
     #[test]
     fn smoothing_keeps_planes_inside_and_levels_a_one_cell_pit() {
