@@ -181,6 +181,32 @@ fn npz_with_coordinate_vectors_and_other_array_names() {
         "{}",
         hf.origin
     );
+    assert_eq!(
+        hf.z[0], 1.0,
+        "x and y increasing: row 0 is south, column 0 west"
+    );
+    // Both axes decreasing, and cells under 0.1 m that must not be taken for degrees: the
+    // south-west cell is the last of the last row.
+    let p = write_npz(
+        dir.path(),
+        "xy_reversed.npz",
+        &[
+            ("elevation", "(2, 3)", z.clone()),
+            ("x", "(3,)", f8(&[0.25, 0.15, 0.05])),
+            ("y", "(2,)", f8(&[0.15, 0.05])),
+        ],
+    );
+    let hf = read_dem(&p, &DemOptions::default()).unwrap();
+    assert!(
+        (hf.dx - 0.1).abs() < 1e-12 && (hf.dy - 0.1).abs() < 1e-12,
+        "{} {}",
+        hf.dx,
+        hf.dy
+    );
+    assert!(hf.origin.length() < 1e-12, "{}", hf.origin);
+    assert_eq!(hf.z[0], 6.0);
+    assert_eq!(hf.z[2], 4.0, "south-east: the first of the last row");
+    assert_eq!(hf.z[5], 1.0, "north-east: the first value");
     // Refusals name the file and what was found.
     type Arrays<'a> = Vec<(&'a str, &'a str, Vec<u8>)>;
     let cases: Vec<(&str, Arrays, DemOptions, Vec<&str>)> = vec![

@@ -309,8 +309,9 @@ pub fn read_png(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
 /// NumPy `.npz`: a 2-D elevation array (`terrain.array`, else the first of
 /// [`ELEVATION_NAMES`] present) and its geometry, either as scalars `dx`, `dy`, `xmin`, `ymin`
 /// with row 0 north (the matplotlib Jacksboro sample), or as coordinate vectors of the cell
-/// centres, `lon`/`lat` (or `longitude`/`latitude`, `x`/`y`), in either row order. Geographic
-/// grids (|x| ≤ 180 and a step under 0.1) are converted to metres at the grid's mean latitude
+/// centres, `lon`/`lat` (or `longitude`/`latitude`, `x`/`y` in metres), in either order along
+/// each axis. Geographic grids (lon/lat, or scalars with |xmin| ≤ 180 and a step under 0.1) are
+/// converted to metres at the grid's mean latitude
 /// (111 320 m · cos φ per degree east, 110 574 m north). A missing array is refused with the
 /// arrays the archive holds.
 pub fn read_npz(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
@@ -375,47 +376,52 @@ pub fn read_npz(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
             .copied()
             .ok_or_else(|| Error::bad(format!("{p}: array '{n}' is empty")))
     };
-    // (cell sizes, south-west corner, whether row 0 is north)
-    let (dx, dy, xmin, ymin, north_first) = if ["dx", "dy", "xmin", "ymin"].iter().all(|n| has(n)) {
-        let dx = scalar(read("dx")?, "dx")?;
-        let dy = scalar(read("dy")?, "dy")?;
-        (
+    // The geometry: cell sizes, the south-west corner, the order of rows and columns, and
+    // whether the coordinates are degrees.
+    let g = if ["dx", "dy", "xmin", "ymin"].iter().all(|n| has(n)) {
+        let (dx, dy) = (scalar(read("dx")?, "dx")?, scalar(read("dy")?, "dy")?);
+        let xmin = scalar(read("xmin")?, "xmin")?;
+        Geometry {
             dx,
             dy,
-            scalar(read("xmin")?, "xmin")?,
-            scalar(read("ymin")?, "ymin")?,
-            true,
-        )
-    } else if let Some((xn, yn)) = COORDINATE_NAMES.iter().find(|(x, y)| has(x) && has(y)) {
+            xmin,
+            ymin: scalar(read("ymin")?, "ymin")?,
+            north_first: true,
+            east_first: false,
+            // The scalar layout does not say: a small step near the prime meridian is degrees.
+            degrees: xmin.abs() <= 180.0 && dx < 0.1,
+        }
+    } else if let Some(&(xn, yn)) = COORDINATE_NAMES.iter().find(|(x, y)| has(x) && has(y)) {
         let (xs, ys) = (read(xn)?, read(yn)?);
         let (x0, dx) = uniform_axis(&xs, xn, nx, &format!("{p}"), "columns")?;
         let (y0, dy) = uniform_axis(&ys, yn, ny, &format!("{p}"), "rows")?;
-        // Centres to the corner; a decreasing latitude means row 0 is north.
-        let ymin = if dy < 0.0 {
-            y0 + dy * (ny as f64 - 0.5)
-        } else {
-            y0 - 0.5 * dy
-        };
-        (
-            dx.abs(),
-            dy.abs(),
-            x0.min(x0 + dx * (nx as f64 - 1.0)) - 0.5 * dx.abs(),
-            ymin,
-            dy < 0.0,
-        )
+        // Centres to the corner, whichever way each axis runs.
+        let corner = |v0: f64, d: f64, n: usize| v0.min(v0 + d * (n as f64 - 1.0)) - 0.5 * d.abs();
+        Geometry {
+            dx: dx.abs(),
+            dy: dy.abs(),
+            xmin: corner(x0, dx, nx),
+            ymin: corner(y0, dy, ny),
+            north_first: dy < 0.0,
+            east_first: dx < 0.0,
+            degrees: xn != "x",
+        }
     } else {
         return Err(Error::bad(format!(
             "{p}: no grid geometry for '{array}': give scalars dx, dy, xmin, ymin or coordinate vectors lon/lat (longitude/latitude, x/y); {}",
             found()
         )));
     };
+    let Geometry {
+        dx, dy, xmin, ymin, ..
+    } = g;
     if !(dx > 0.0 && dy > 0.0 && dx.is_finite() && dy.is_finite()) {
         return Err(Error::bad(format!(
             "{p}: cell size {dx} × {dy}: must be positive"
         )));
     }
     let (mut dxm, mut dym, mut origin) = (dx, dy, DVec2::new(xmin, ymin));
-    if xmin.abs() <= 180.0 && dx < 0.1 {
+    if g.degrees {
         let lat = (ymin + 0.5 * ny as f64 * dy).to_radians();
         dxm = dx * 111_320.0 * lat.cos();
         dym = dy * 110_574.0;
@@ -424,13 +430,26 @@ pub fn read_npz(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
     let mut hf = Heightfield::from_fn(nx, ny, dxm, dym, |_, _| 0.0);
     hf.origin = origin;
     for r in 0..ny {
-        let row = if north_first { ny - 1 - r } else { r };
+        let row = if g.north_first { ny - 1 - r } else { r };
         for i in 0..nx {
             let k = if elev.fortran { i * ny + r } else { r * nx + i };
-            hf.z[row * nx + i] = elev.data[k];
+            let col = if g.east_first { nx - 1 - i } else { i };
+            hf.z[row * nx + col] = elev.data[k];
         }
     }
     Ok(hf)
+}
+
+/// Where an `.npz` grid lies: cell sizes, the south-west corner, which way rows and columns
+/// run in the array, and whether the coordinates are degrees (converted to metres).
+struct Geometry {
+    dx: f64,
+    dy: f64,
+    xmin: f64,
+    ymin: f64,
+    north_first: bool,
+    east_first: bool,
+    degrees: bool,
 }
 
 /// The elevation arrays an `.npz` is searched for, in order.
@@ -456,7 +475,8 @@ fn uniform_axis(v: &Npy, name: &str, n: usize, p: &str, what: &str) -> Result<(f
     let step = (v.data[n - 1] - v.data[0]) / (n - 1) as f64;
     for (k, w) in v.data.windows(2).enumerate() {
         let d = w[1] - w[0];
-        if !(d.is_finite() && (d - step).abs() <= 1e-6 * step.abs()) || step == 0.0 {
+        // A thousandth of the step: float32 coordinates carry about 1e-7 of their magnitude.
+        if !(d.is_finite() && (d - step).abs() <= 1e-3 * step.abs()) || step == 0.0 {
             return Err(Error::bad(format!(
                 "{p}: coordinate vector '{name}' is not evenly spaced: step {d} between entries {k} and {} against {step} on average",
                 k + 1

@@ -93,8 +93,14 @@ fn select_cases(names: &[String]) -> Result<Vec<Case>> {
     if names.is_empty() {
         return Ok(CASES.to_vec());
     }
-    names
-        .iter()
+    let mut unique: Vec<&String> = Vec::new();
+    for n in names {
+        if !unique.contains(&n) {
+            unique.push(n);
+        }
+    }
+    unique
+        .into_iter()
         .map(|n| {
             Case::by_name(n).ok_or_else(|| {
                 let known: Vec<&str> = CASES.iter().map(|c| c.name).collect();
@@ -175,7 +181,8 @@ fn describe(r: &Row) -> String {
 
 /// `freshet validate`: the sweep, then `report.md`, `results.csv`, `validate.json` and the plots
 /// in `out`. Every scene is loaded before anything runs or is written, so bad input leaves
-/// nothing behind. Exits with an error when a row or a convergence check held to a limit fails.
+/// nothing behind. Exits with an error when a row held to a limit fails (convergence orders
+/// are reported, not held).
 pub fn cmd_validate(req: &Request, command: String) -> Result<()> {
     let cases = select_cases(&req.cases)?;
     let mut models = req.models.clone();
@@ -185,12 +192,27 @@ pub fn cmd_validate(req: &Request, command: String) -> Result<()> {
     for case in &cases {
         for &model in &models {
             for &factor in sweep::spacing_factors(model, req.quick) {
-                sweep::scene_for(&req.scenes, case, model, factor)?;
+                // Everything a case reads from its scene, so bad input stops the sweep here.
+                let scene = sweep::scene_for(&req.scenes, case, model, factor)?;
+                let _exact = case.exact(&scene)?;
+                case.front(&scene)?;
+                case.speed_bound(&scene)?;
             }
+        }
+    }
+    if let Some(j) = &req.json {
+        let parent = j.parent().filter(|p| !p.as_os_str().is_empty());
+        if parent.is_some_and(|p| !p.is_dir()) {
+            return Err(Error::bad(format!(
+                "--json {}: its directory does not exist",
+                j.display()
+            )));
         }
     }
     let mut notes = Vec::new();
     let engines = engines(&req.backends, &mut notes)?;
+    // The output directory before hours of runs, not after.
+    std::fs::create_dir_all(&req.out).map_err(|e| Error::output_io(&req.out, e))?;
     let per_engine: usize = models
         .iter()
         .map(|&m| sweep::spacing_factors(m, req.quick).len())
@@ -230,7 +252,9 @@ pub fn cmd_validate(req: &Request, command: String) -> Result<()> {
                     let run = sweep::run(engine, &scene, &times, guard)
                         .map_err(|e| e.with_context(&format!("(validation case {})", case.name)))?;
                     if model == Model::Freshet {
-                        freshet_steps = run.samples.last().map(|s| s.stats.step);
+                        // Only a finished run says how many steps a case needs.
+                        freshet_steps =
+                            matches!(run.ended, sweep::Ended::Completed).then_some(run.steps);
                     }
                     let exact = case.exact(&scene)?;
                     let yardstick = Yardstick {

@@ -150,6 +150,13 @@ pub enum Ended {
         t: f64,
         steps: u64,
     },
+    /// The step fell a thousandfold below the first one, or time stopped advancing.
+    Collapsed {
+        t: f64,
+        step: u64,
+        dt: f64,
+        first: f64,
+    },
     /// The backend could not be built from the scene (e.g. mass balancing did not converge).
     NotBuilt(String),
 }
@@ -170,6 +177,9 @@ impl Ended {
             Ended::StepCap { t, steps } => {
                 format!("abandoned: {steps} steps by t = {t:.4} s, over its step budget")
             }
+            Ended::Collapsed { t, step, dt, first } => format!(
+                "abandoned: dt collapsed to {dt:.2e} s from {first:.2e} s at t = {t:.4} s, step {step}"
+            ),
             Ended::NotBuilt(why) => format!("not built: {why}"),
         }
     }
@@ -219,21 +229,33 @@ pub fn run(engine: &Engine, scene: &Scene, times: &[f64], guard: Guard) -> Resul
         samples,
         ended,
     };
+    // The step at the start: a run whose step falls a thousandfold below it has collapsed.
+    let mut first_dt: Option<f64> = None;
     for &t in times {
         while b.time() < t - 1e-12 {
             let frame = ((b.time() / every + 1e-9).floor() + 1.0) * every;
             let target = frame.min(t);
-            let start = Instant::now();
-            if let Err(e) = b.advance(target, CHUNK) {
-                return Ok(out(
-                    samples,
-                    Ended::Unstable(e.to_string()),
-                    b.steps(),
-                    wall,
-                ));
-            }
+            let (before, start) = (b.time(), Instant::now());
+            let reached = match b.advance(target, CHUNK) {
+                Ok(reached) => reached,
+                Err(e) => {
+                    let ended = Ended::Unstable(e.to_string());
+                    return Ok(out(samples, ended, b.steps(), wall));
+                }
+            };
             let stats = b.stats()?;
             wall += start.elapsed().as_secs_f64();
+            let first = *first_dt.get_or_insert(stats.dt);
+            let stuck = !reached && b.time() <= before;
+            if stuck || (stats.dt > 0.0 && stats.dt < 1e-3 * first) {
+                let ended = Ended::Collapsed {
+                    t: stats.t,
+                    step: stats.step,
+                    dt: stats.dt,
+                    first,
+                };
+                return Ok(out(samples, ended, stats.step, wall));
+            }
             if stats.max_speed > guard.speed_bound || !stats.max_speed.is_finite() {
                 let ended = Ended::Diverged {
                     t: stats.t,
@@ -249,6 +271,9 @@ pub fn run(engine: &Engine, scene: &Scene, times: &[f64], guard: Guard) -> Resul
                     steps: stats.step,
                 };
                 return Ok(out(samples, ended, stats.step, wall));
+            }
+            if reached && target == t {
+                break;
             }
         }
         let stats = b.stats()?;
