@@ -150,7 +150,8 @@ pub enum Ended {
         t: f64,
         steps: u64,
     },
-    /// The step fell a thousandfold below the first one, or time stopped advancing.
+    /// The mean step over a whole chunk fell a thousandfold below the largest one before, or
+    /// time stopped advancing.
     Collapsed {
         t: f64,
         step: u64,
@@ -178,7 +179,7 @@ impl Ended {
                 format!("abandoned: {steps} steps by t = {t:.4} s, over its step budget")
             }
             Ended::Collapsed { t, step, dt, first } => format!(
-                "abandoned: dt collapsed to {dt:.2e} s from {first:.2e} s at t = {t:.4} s, step {step}"
+                "abandoned: mean dt collapsed to {dt:.2e} s from {first:.2e} s at t = {t:.4} s, step {step}"
             ),
             Ended::NotBuilt(why) => format!("not built: {why}"),
         }
@@ -229,13 +230,15 @@ pub fn run(engine: &Engine, scene: &Scene, times: &[f64], guard: Guard) -> Resul
         samples,
         ended,
     };
-    // The step at the start: a run whose step falls a thousandfold below it has collapsed.
-    let mut first_dt: Option<f64> = None;
+    // The largest mean step of a chunk so far: a run whose mean step over a whole chunk falls
+    // a thousandfold below it has collapsed. (A chunk that lands on its target ends with a
+    // shortened step, so only chunks that ran their CHUNK steps are judged.)
+    let mut typical_dt: f64 = 0.0;
     for &t in times {
         while b.time() < t - 1e-12 {
             let frame = ((b.time() / every + 1e-9).floor() + 1.0) * every;
             let target = frame.min(t);
-            let (before, start) = (b.time(), Instant::now());
+            let (before, steps_before, start) = (b.time(), b.steps(), Instant::now());
             let reached = match b.advance(target, CHUNK) {
                 Ok(reached) => reached,
                 Err(e) => {
@@ -245,16 +248,19 @@ pub fn run(engine: &Engine, scene: &Scene, times: &[f64], guard: Guard) -> Resul
             };
             let stats = b.stats()?;
             wall += start.elapsed().as_secs_f64();
-            let first = *first_dt.get_or_insert(stats.dt);
-            let stuck = !reached && b.time() <= before;
-            if stuck || (stats.dt > 0.0 && stats.dt < 1e-3 * first) {
+            let mean_dt = (b.time() - before) / (b.steps() - steps_before).max(1) as f64;
+            if reached {
+                typical_dt = typical_dt.max(mean_dt);
+            } else if mean_dt <= 1e-3 * typical_dt || b.time() <= before {
                 let ended = Ended::Collapsed {
                     t: stats.t,
                     step: stats.step,
-                    dt: stats.dt,
-                    first,
+                    dt: mean_dt,
+                    first: typical_dt,
                 };
                 return Ok(out(samples, ended, stats.step, wall));
+            } else {
+                typical_dt = typical_dt.max(mean_dt);
             }
             if stats.max_speed > guard.speed_bound || !stats.max_speed.is_finite() {
                 let ended = Ended::Diverged {
