@@ -60,9 +60,13 @@ pub fn simulate_with(mut b: Box<dyn Backend>, scene: &Scene, t: f64) -> Result<O
 
 /// Depth averaged across the strip (over rows), one value per column.
 pub fn column_means(o: &Outcome) -> Vec<f64> {
-    let g = &o.grid;
+    strip_means(&o.grid, &o.field)
+}
+
+/// A field on `g` averaged over its rows: one value per column.
+pub fn strip_means(g: &GridSpec, field: &[f64]) -> Vec<f64> {
     (0..g.nx)
-        .map(|i| (0..g.ny).map(|j| o.field[j * g.nx + i]).sum::<f64>() / g.ny as f64)
+        .map(|i| (0..g.ny).map(|j| field[j * g.nx + i]).sum::<f64>() / g.ny as f64)
         .collect()
 }
 

@@ -3,7 +3,7 @@
 //! between spacings.
 
 use super::cases::{Case, Exact, Look, Profile};
-use super::measure::{outer_crossings, relative_linf};
+use super::measure::{outer_crossings, relative_linf, strip_means};
 use super::sweep::{Engine, Model, Run, Sample};
 use crate::error::Result;
 use crate::model::analytic::relative_l1;
@@ -221,12 +221,7 @@ impl Yardstick<'_> {
 fn profile(p: Profile, g: &GridSpec, field: &[f64]) -> (Vec<f64>, Vec<f64>, f64) {
     let x: Vec<f64> = (0..g.nx).map(|i| g.center(i, 0).x).collect();
     match p {
-        Profile::Strip => {
-            let d = (0..g.nx)
-                .map(|i| (0..g.ny).map(|j| field[j * g.nx + i]).sum::<f64>() / g.ny as f64)
-                .collect();
-            (x, d, 0.5 * g.dy * g.ny as f64)
-        }
+        Profile::Strip => (x, strip_means(g, field), 0.5 * g.dy * g.ny as f64),
         Profile::Row { y } => {
             let j = ((y / g.dy - 0.5).round().max(0.0) as usize).min(g.ny - 1);
             let d = (0..g.nx).map(|i| field[j * g.nx + i]).collect();
