@@ -136,6 +136,9 @@ pub enum Command {
         /// Simulated time the scene bench runs to [default: the scene's end].
         #[arg(long, requires = "scene")]
         until: Option<f64>,
+        /// Scene overrides for the scene bench (`--set particles.spacing=8.2`).
+        #[arg(long = "set", value_name = "KEY=VALUE", requires = "scene")]
+        set: Vec<String>,
         /// Bench the renderer instead: ms per frame and per pass on the bench scene's particles.
         #[arg(long, conflicts_with = "scene")]
         render: bool,

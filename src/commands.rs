@@ -31,6 +31,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             out,
             scene,
             until,
+            set,
             render,
             size,
         }) => match scene {
@@ -42,13 +43,13 @@ pub fn dispatch(cli: Cli) -> Result<()> {
                 out.as_deref(),
             ),
             Some(path) => {
-                let args = crate::cli::SceneArgs {
-                    set: vec![],
-                    seed: None,
-                };
+                let args = crate::cli::SceneArgs { set, seed: None };
                 let s = load_scene(Some(&path), &args)?;
                 let until = until.unwrap_or(s.spec.time.end);
-                let label = path.display().to_string();
+                let mut label = path.display().to_string();
+                if !args.set.is_empty() {
+                    label = format!("{label} ({})", args.set.join(", "));
+                }
                 crate::bench::scene_bench::cmd_scene_bench(
                     &backend,
                     &s,
@@ -396,6 +397,9 @@ fn cmd_check(path: &Path, args: &SceneArgs) -> Result<()> {
         t.origin.y,
         if t.has_nodata() { format!(", {} NoData cells", t.nodata.iter().filter(|&&b| b).count()) } else { String::new() }
     );
+    if let Some(g) = &t.georef {
+        println!("coordinate system: {}", g.describe());
+    }
     println!(
         "particles: {} initial ({} airborne), about {} over the run, {} boundary particles; spacing {} m, h0 {} m",
         st.active + st.airborne,

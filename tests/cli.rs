@@ -278,7 +278,16 @@ fn default_scene_runs_headless_without_files() {
         "run.json",
         "stats.jsonl",
         "gauges.csv",
+        "gauges_summary.csv",
+        "gauges_stage.png",
+        "report.md",
         "max_depth.asc",
+        "max_depth.tif",
+        "max_depth.png",
+        "max_speed.tif",
+        "max_stage.asc",
+        "arrival_time.tif",
+        "arrival_time.png",
         "fields/depth_20.asc",
     ] {
         assert!(run.join(f).is_file(), "missing {f}");

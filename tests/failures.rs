@@ -169,7 +169,7 @@ fn a_failed_final_download_is_not_a_finished_run() {
     assert_eq!(meta["status"], "failed", "{meta}");
     assert!(freshet::run::checkpoint::list(&run_dir).is_empty());
     // The outputs that do not need the state are complete.
-    assert!(run_dir.join("max_depth.asc").is_file() || !scene.spec.output.max_depth);
+    assert!(run_dir.join("max_depth.asc").is_file() || !scene.spec.output.rasters);
 }
 
 /// A solver that panics mid-run (a bug, not an input): the run still ends with run.json
@@ -544,8 +544,8 @@ fn resume_from_a_checkpoint_with_impossible_lengths_is_bad_input() {
     let sections = header["sections"].as_array().unwrap().clone();
     let k = sections
         .iter()
-        .position(|s| s[0] == "max_depth")
-        .expect("a max_depth section");
+        .position(|s| s[0] == "rasters")
+        .expect("a rasters section");
     let offset: u64 = sections[..k].iter().map(|s| s[1].as_u64().unwrap()).sum();
     let len = sections[k][1].as_u64().unwrap();
     header["sections"][k][1] = serde_json::json!(8);
@@ -567,7 +567,7 @@ fn resume_from_a_checkpoint_with_impossible_lengths_is_bad_input() {
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "short raster: {err}");
-    assert!(err.contains("max-depth raster"), "{err}");
+    assert!(err.contains("flood rasters"), "{err}");
     for (f, b) in ["stats.jsonl", "max_depth.asc", "run.json"]
         .iter()
         .zip(before)

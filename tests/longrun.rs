@@ -180,7 +180,13 @@ fn sigkill_then_resume_on(backend: &str, scene: &[&str], field: &str) {
         final_state(&run_a) == final_state(&run_b),
         "final solver states differ"
     );
-    for f in [field, "max_depth.asc"] {
+    for f in [
+        field,
+        "max_depth.asc",
+        "max_speed.tif",
+        "max_stage.tif",
+        "arrival_time.asc",
+    ] {
         assert_eq!(
             std::fs::read(run_a.join(f)).unwrap(),
             std::fs::read(run_b.join(f)).unwrap(),

@@ -19,6 +19,8 @@ pub struct SceneRow {
     pub particles_end: u64,
     pub wall_s: f64,
     pub particle_steps_per_s: f64,
+    /// Steps per second of the stepping (the paper's Table 3 figure).
+    pub steps_per_s: f64,
     pub build_s: f64,
 }
 
@@ -57,6 +59,7 @@ fn run_one(scene: &Scene, choice: BackendChoice, until: f64) -> Result<SceneRow>
         particles_end: b.stats()?.active,
         wall_s: wall,
         particle_steps_per_s: work / wall.max(1e-12),
+        steps_per_s: b.steps() as f64 / wall.max(1e-12),
         build_s,
     })
 }
@@ -79,7 +82,7 @@ pub fn cmd_scene_bench(
         let r = run_one(scene, choice, until)?;
         if !json {
             println!(
-                "{:<5} {} to t = {} s: {} steps, {} → {} particles, {:.3} s stepping, {:.4e} particle-steps/s  {}",
+                "{:<5} {} to t = {} s: {} steps, {} → {} particles, {:.3} s stepping, {:.2} steps/s, {:.4e} particle-steps/s  {}",
                 r.backend,
                 label,
                 r.sim_time,
@@ -87,6 +90,7 @@ pub fn cmd_scene_bench(
                 r.particles_start,
                 r.particles_end,
                 r.wall_s,
+                r.steps_per_s,
                 r.particle_steps_per_s,
                 r.adapter
             );

@@ -1,10 +1,26 @@
 //! Output files: atomic writes, ESRI ASCII rasters, line streams.
 
+pub mod geotiff;
+pub mod map;
 pub mod raster;
 
 use crate::error::{Error, Result};
 use std::io::Write;
 use std::path::Path;
+
+/// Registers the embedded DejaVu Sans as plotters' "sans-serif" (once per process), so plots
+/// and maps have text without system fonts or fontconfig.
+pub fn plot_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // The embedded font is valid TrueType; a failure would only lose the labels.
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            plotters::style::FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+    });
+}
 
 /// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so a
 /// reader (or a killed run) never sees a half-written file.

@@ -1,19 +1,81 @@
-//! ESRI ASCII grids: the format every GIS opens. Rows are written north first.
+//! Rasters on a run's field grid, in the formats a GIS opens: ESRI ASCII (rows north first,
+//! with the DEM's `.prj` copied beside it) and float32 GeoTIFF (`geotiff`). Coordinates are the
+//! terrain's own system's (for a DEM given in degrees, degrees again).
 
+use super::{geotiff, write_atomic};
+use crate::error::Result;
+use crate::scene::georef::Georef;
 use crate::scene::GridSpec;
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
 use std::fmt::Write;
+use std::path::Path;
 
-pub fn asc(grid: &GridSpec, values: &[f64], nodata: f64) -> String {
+/// The NoData value of every raster freshet writes.
+pub const NODATA: f64 = -9999.0;
+
+/// Which files a raster is written as.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Format {
+    /// ESRI ASCII grid (`.asc`, and `.prj` where the DEM had one).
+    #[default]
+    Asc,
+    /// Float32 GeoTIFF (`.tif`).
+    Geotiff,
+    /// Both.
+    Both,
+}
+
+impl Format {
+    fn asc(self) -> bool {
+        self != Format::Geotiff
+    }
+    fn tif(self) -> bool {
+        self != Format::Asc
+    }
+}
+
+/// Writes `values` (row 0 south) as `<stem>.asc` and/or `<stem>.tif`, each atomically.
+pub fn write(
+    stem: &Path,
+    grid: &GridSpec,
+    values: &[f64],
+    georef: Option<&Georef>,
+    format: Format,
+) -> Result<()> {
+    if format.asc() {
+        write_atomic(
+            &stem.with_extension("asc"),
+            asc(grid, values, NODATA, georef).as_bytes(),
+        )?;
+        if let Some(prj) = georef.and_then(|g| g.prj.as_deref()) {
+            write_atomic(&stem.with_extension("prj"), prj.as_bytes())?;
+        }
+    }
+    if format.tif() {
+        let bytes = geotiff::encode(grid, values, NODATA, georef)?;
+        write_atomic(&stem.with_extension("tif"), &bytes)?;
+    }
+    Ok(())
+}
+
+/// An ESRI ASCII grid. Non-finite values are written as `nodata`.
+pub fn asc(grid: &GridSpec, values: &[f64], nodata: f64, georef: Option<&Georef>) -> String {
+    let identity = Georef::identity();
+    let g = georef.unwrap_or(&identity);
+    let corner = g.to_crs(grid.origin);
+    let cell = g.scale * DVec2::new(grid.dx, grid.dy);
     let mut s = String::with_capacity(values.len() * 10 + 200);
     let _ = writeln!(s, "ncols        {}", grid.nx);
     let _ = writeln!(s, "nrows        {}", grid.ny);
-    let _ = writeln!(s, "xllcorner    {}", grid.origin.x);
-    let _ = writeln!(s, "yllcorner    {}", grid.origin.y);
-    if (grid.dx - grid.dy).abs() <= 1e-9 * grid.dx {
-        let _ = writeln!(s, "cellsize     {}", grid.dx);
+    let _ = writeln!(s, "xllcorner    {}", corner.x);
+    let _ = writeln!(s, "yllcorner    {}", corner.y);
+    if (cell.x - cell.y).abs() <= 1e-9 * cell.x {
+        let _ = writeln!(s, "cellsize     {}", cell.x);
     } else {
-        let _ = writeln!(s, "dx           {}", grid.dx);
-        let _ = writeln!(s, "dy           {}", grid.dy);
+        let _ = writeln!(s, "dx           {}", cell.x);
+        let _ = writeln!(s, "dy           {}", cell.y);
     }
     let _ = writeln!(s, "NODATA_value {nodata}");
     for j in (0..grid.ny).rev() {
@@ -22,6 +84,7 @@ pub fn asc(grid: &GridSpec, values: &[f64], nodata: f64) -> String {
             if i > 0 {
                 s.push(' ');
             }
+            let v = if v.is_finite() { *v } else { nodata };
             let _ = write!(s, "{:.6e}", v);
         }
         s.push('\n');

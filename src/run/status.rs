@@ -75,7 +75,8 @@ impl RunRecord {
             "params": scene.params,
             "spacing": scene.spacing,
             "terrain": { "nx": scene.terrain.nx, "ny": scene.terrain.ny, "dx": scene.terrain.dx, "dy": scene.terrain.dy,
-                         "origin": [scene.terrain.origin.x, scene.terrain.origin.y] },
+                         "origin": [scene.terrain.origin.x, scene.terrain.origin.y],
+                         "crs": scene.terrain.georef.as_ref().map(|g| g.describe()) },
         });
         RunRecord {
             path: dir.join("run.json"),

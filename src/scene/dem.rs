@@ -1,6 +1,7 @@
 //! DEM readers: ESRI ASCII grids, GeoTIFF, greyscale PNG heightmaps and NumPy `.npz`, each
 //! into a [`Heightfield`]. A malformed file is refused with the cell, tag or array it is about.
 
+use super::georef::Georef;
 use super::terrain::{check_grid_size, Heightfield};
 use crate::error::{Error, Result};
 use glam::DVec2;
@@ -167,6 +168,7 @@ pub fn read_asc(path: &Path) -> Result<Heightfield> {
         origin: DVec2::new(x0, y0),
         z,
         nodata,
+        georef: prj_beside(path),
     })
 }
 
@@ -227,9 +229,16 @@ pub fn read_geotiff(path: &Path) -> Result<Heightfield> {
         )));
     }
     let (dx, dy) = (scale[0], scale[1]);
-    // Tiepoint: raster (i, j) ↦ world (x, y), the top-left corner of that pixel.
-    let x0 = tie[3] - tie[0] * dx;
-    let ytop = tie[4] + tie[1] * dy;
+    let georef = geokeys(&mut dec, &p.to_string())?;
+    // Tiepoint: raster (i, j) ↦ world (x, y), the top-left corner of that pixel; with
+    // PixelIsPoint, its centre (the corner is then half a cell up and to the left).
+    let half = if georef.source_pixel_is_point {
+        0.5
+    } else {
+        0.0
+    };
+    let x0 = tie[3] - (tie[0] + half) * dx;
+    let ytop = tie[4] + (tie[1] + half) * dy;
     let mut z = vec![0.0; nx * ny];
     let mut nodata = vec![false; nx * ny];
     for r in 0..ny {
@@ -251,6 +260,98 @@ pub fn read_geotiff(path: &Path) -> Result<Heightfield> {
         origin: DVec2::new(x0, ytop - ny as f64 * dy),
         z,
         nodata,
+        georef: Some(georef),
+    })
+}
+
+/// GeoKey ids this reader and the writer (`report::geotiff`) use.
+pub mod geokey {
+    pub const MODEL_TYPE: u16 = 1024;
+    pub const RASTER_TYPE: u16 = 1025;
+    pub const CITATION: u16 = 1026;
+    pub const GEOGRAPHIC_TYPE: u16 = 2048;
+    pub const GEOG_CITATION: u16 = 2049;
+    pub const PROJECTED_TYPE: u16 = 3072;
+    pub const PCS_CITATION: u16 = 3073;
+    /// GTModelType values.
+    pub const MODEL_PROJECTED: u16 = 1;
+    pub const MODEL_GEOGRAPHIC: u16 = 2;
+    /// GTRasterType values.
+    pub const PIXEL_IS_AREA: u16 = 1;
+    pub const PIXEL_IS_POINT: u16 = 2;
+    /// TIFF tags holding the keys and their ASCII parameters.
+    pub const DIRECTORY_TAG: u16 = 34735;
+    pub const ASCII_PARAMS_TAG: u16 = 34737;
+}
+
+/// The coordinate system and raster type a GeoTIFF's GeoKeyDirectory states (absent keys: an
+/// unknown system, PixelIsArea as the standard's default).
+fn geokeys<R: std::io::Read + std::io::Seek>(
+    dec: &mut tiff::decoder::Decoder<R>,
+    p: &str,
+) -> Result<Georef> {
+    use tiff::tags::Tag;
+    let mut g = Georef::identity();
+    let Ok(Some(dir)) = dec.find_tag(Tag::Unknown(geokey::DIRECTORY_TAG)) else {
+        return Ok(g);
+    };
+    let keys: Vec<u32> = dir
+        .into_u32_vec()
+        .map_err(|e| Error::bad(format!("{p}: GeoKeyDirectoryTag (34735) unreadable: {e}")))?;
+    let ascii = match dec.find_tag(Tag::Unknown(geokey::ASCII_PARAMS_TAG)) {
+        Ok(Some(v)) => v.into_string().unwrap_or_default(),
+        _ => String::new(),
+    };
+    if keys.len() < 4 || keys.len() < 4 + 4 * keys[3] as usize {
+        return Err(Error::bad(format!(
+            "{p}: GeoKeyDirectoryTag (34735) holds {} values, its header announces {} keys",
+            keys.len(),
+            keys.get(3).copied().unwrap_or(0)
+        )));
+    }
+    for k in keys[4..4 + 4 * keys[3] as usize].chunks_exact(4) {
+        let (id, loc, count, val) = (k[0] as u16, k[1] as u16, k[2] as usize, k[3]);
+        let text = || {
+            (loc == geokey::ASCII_PARAMS_TAG)
+                .then(|| ascii.get(val as usize..val as usize + count))
+                .flatten()
+                .map(|s| s.trim_end_matches(['|', '\0']).trim().to_string())
+                .filter(|s| !s.is_empty())
+        };
+        match id {
+            geokey::MODEL_TYPE if loc == 0 => g.geographic = val == geokey::MODEL_GEOGRAPHIC as u32,
+            geokey::RASTER_TYPE if loc == 0 => {
+                g.source_pixel_is_point = val == geokey::PIXEL_IS_POINT as u32
+            }
+            // 32767 is "user-defined": no code. A projected system's code wins over its datum's.
+            geokey::PROJECTED_TYPE | geokey::GEOGRAPHIC_TYPE
+                if loc == 0
+                    && val > 0
+                    && val < 32767
+                    && (g.epsg.is_none() || id == geokey::PROJECTED_TYPE) =>
+            {
+                g.epsg = Some(val as u16);
+            }
+            geokey::CITATION | geokey::PCS_CITATION | geokey::GEOG_CITATION
+                if g.citation.is_none() || id == geokey::PCS_CITATION =>
+            {
+                g.citation = text().or(g.citation.take());
+            }
+            _ => {}
+        }
+    }
+    Ok(g)
+}
+
+/// An ESRI ASCII grid's coordinate system from the `.prj` beside it, when there is one.
+fn prj_beside(path: &Path) -> Option<Georef> {
+    let text = std::fs::read_to_string(path.with_extension("prj")).ok()?;
+    Some(Georef {
+        epsg: super::georef::epsg_from_prj(&text),
+        geographic: text.contains("GEOGCS[") && !text.contains("PROJCS["),
+        citation: Some(super::georef::citation_from_prj(&text)),
+        prj: Some(text),
+        ..Georef::identity()
     })
 }
 
@@ -380,12 +481,24 @@ pub fn read_npz(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
     // whether the coordinates are degrees.
     let g = if ["dx", "dy", "xmin", "ymin"].iter().all(|n| has(n)) {
         let (dx, dy) = (scalar(read("dx")?, "dx")?, scalar(read("dy")?, "dy")?);
-        let xmin = scalar(read("xmin")?, "xmin")?;
+        // Where xmax/ymax are given too, the south-west corner is the smaller of each pair:
+        // matplotlib's Jacksboro sample stores its northern edge as `ymin` (36.733) and its
+        // southern as `ymax` (36.446).
+        let mut low = |lo: &str, hi: &str| -> Result<f64> {
+            let a = scalar(read(lo)?, lo)?;
+            Ok(if has(hi) {
+                a.min(scalar(read(hi)?, hi)?)
+            } else {
+                a
+            })
+        };
+        let xmin = low("xmin", "xmax")?;
+        let ymin = low("ymin", "ymax")?;
         Geometry {
             dx,
             dy,
             xmin,
-            ymin: scalar(read("ymin")?, "ymin")?,
+            ymin,
             north_first: true,
             east_first: false,
             // The scalar layout does not say: a small step near the prime meridian is degrees.
@@ -421,14 +534,25 @@ pub fn read_npz(path: &Path, opts: &DemOptions) -> Result<Heightfield> {
         )));
     }
     let (mut dxm, mut dym, mut origin) = (dx, dy, DVec2::new(xmin, ymin));
+    let mut georef = None;
     if g.degrees {
         let lat = (ymin + 0.5 * ny as f64 * dy).to_radians();
         dxm = dx * 111_320.0 * lat.cos();
         dym = dy * 110_574.0;
         origin = DVec2::ZERO;
+        // Back to degrees for what the run writes: WGS 84 longitude and latitude.
+        georef = Some(Georef {
+            epsg: Some(4326),
+            geographic: true,
+            citation: Some("WGS 84 (longitude, latitude from the archive)".into()),
+            offset: DVec2::new(xmin, ymin),
+            scale: DVec2::new(dx / dxm, dy / dym),
+            ..Georef::identity()
+        });
     }
     let mut hf = Heightfield::from_fn(nx, ny, dxm, dym, |_, _| 0.0);
     hf.origin = origin;
+    hf.georef = georef;
     for r in 0..ny {
         let row = if g.north_first { ny - 1 - r } else { r };
         for i in 0..nx {

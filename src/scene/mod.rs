@@ -2,6 +2,7 @@
 //! file, line and column (or the `--set` override) at fault.
 
 pub mod dem;
+pub mod georef;
 pub mod obstacles;
 pub mod region;
 mod resolve;

@@ -136,6 +136,27 @@ fn load_terrain(t: &TerrainSpec, base: &Path, ctx: &Ctx) -> Result<Heightfield> 
             array: t.array.clone(),
         };
         let mut hf = super::dem::read_dem(&file, &opts)?;
+        if let Some(code) = t.epsg {
+            let g = hf
+                .georef
+                .get_or_insert_with(super::georef::Georef::identity);
+            match g.epsg {
+                Some(stated) if stated != code => {
+                    return Err(ctx.at(
+                        "terrain.epsg",
+                        format!(
+                            "terrain.epsg = {code}, but {} states EPSG:{stated}",
+                            file.display()
+                        ),
+                    ))
+                }
+                _ => {
+                    g.epsg = Some(code);
+                    // EPSG's geographic 2-D systems are numbered 4001–4999.
+                    g.geographic = (4001..5000).contains(&code);
+                }
+            }
+        }
         if t.nodata == NoDataPolicy::Refuse {
             if let Some(k) = hf.nodata.iter().position(|&b| b) {
                 return Err(Error::bad(format!(

@@ -127,6 +127,10 @@ pub struct TerrainSpec {
     /// Optional crop of a DEM, [xmin, ymin, xmax, ymax] in world coordinates.
     #[serde(default)]
     pub crop: Option<[f64; 4]>,
+    /// File: the EPSG code of the DEM's coordinate system where the file does not state one
+    /// (the Zürich GeoTIFF has no GeoKeys: 21781, Swiss LV03). Written into every GeoTIFF.
+    #[serde(default)]
+    pub epsg: Option<u16>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -360,9 +364,26 @@ pub struct OutputSpec {
     /// Depth (m) below which a cell counts as dry (max-depth raster, fronts).
     #[serde(default = "d_wet")]
     pub wet_depth: f64,
-    /// Write the max-depth raster.
+    /// Write the flood rasters: largest depth, largest speed, highest level and arrival time
+    /// (`max_depth`, `max_speed`, `max_stage`, `arrival_time`, each `.asc`, `.tif`, `.png`).
     #[serde(default = "d_true")]
-    pub max_depth: bool,
+    pub rasters: bool,
+    /// Depth (m) the arrival time waits for.
+    #[serde(default = "d_arrival")]
+    pub arrival_depth: f64,
+    /// Draw each raster as a PNG map over the hillshade.
+    #[serde(default = "d_true")]
+    pub maps: bool,
+    /// Files the depth fields at `time.fields` are written as: "asc", "geotiff" or "both".
+    #[serde(default)]
+    pub format: crate::report::raster::Format,
+    /// Name of the reference model whose peaks gauges carry as `reference_peak`.
+    #[serde(default)]
+    pub reference_model: Option<String>,
+}
+
+fn d_arrival() -> f64 {
+    0.01
 }
 
 fn d_wet() -> f64 {
@@ -502,6 +523,15 @@ pub struct ObstacleSpec {
 pub struct GaugeSpec {
     pub name: String,
     pub at: [f64; 2],
+    /// What the point is called in a report (e.g. the survey's point id).
+    #[serde(default)]
+    pub label: Option<String>,
+    /// The observed peak water level (stage, m), compared in `gauges_summary.csv`.
+    #[serde(default)]
+    pub observed_peak: Option<f64>,
+    /// A reference model's peak stage at the point (`output.reference_model` names it).
+    #[serde(default)]
+    pub reference_peak: Option<f64>,
 }
 
 /// What a rendered frame looks like (`freshet render`, `freshet run --frames`). Points are in the

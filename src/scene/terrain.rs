@@ -35,6 +35,8 @@ pub struct Heightfield {
     /// height so that sampling stays smooth; `nodata` marks them.
     pub z: Vec<f64>,
     pub nodata: Vec<bool>,
+    /// Where the DEM lies on the Earth, when its file said (GeoTIFF keys, a `.prj`, degrees).
+    pub georef: Option<super::georef::Georef>,
 }
 
 impl Heightfield {
@@ -54,6 +56,7 @@ impl Heightfield {
             origin: DVec2::ZERO,
             z,
             nodata: vec![false; nx * ny],
+            georef: None,
         }
     }
 
@@ -264,6 +267,7 @@ impl Heightfield {
             origin: self.origin + DVec2::new(i0 as f64 * self.dx, j0 as f64 * self.dy),
             z,
             nodata,
+            georef: self.georef.clone(),
         })
     }
 }

@@ -37,18 +37,6 @@ fn style(model: Model, backend: &str) -> (RGBColor, bool) {
     (colour, gpu)
 }
 
-fn register_font() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        // The embedded font is valid TrueType; a failure would only lose the labels.
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            dejavu::sans::regular(),
-        );
-    });
-}
-
 const PANEL: (u32, u32) = (640, 420);
 
 fn grid_size(n: usize) -> (usize, usize, u32, u32) {
@@ -265,7 +253,7 @@ fn png_and_svg(
     png: impl FnOnce(DrawingArea<BitMapBackend<'_>, Shift>) -> Drawn,
     svg: impl FnOnce(DrawingArea<SVGBackend<'_>, Shift>) -> Drawn,
 ) -> Result<()> {
-    register_font();
+    crate::report::plot_font();
     let fail = |e: Box<dyn StdError>| Error::run(format!("{stem}: drawing the plot: {e}"));
     let mut rgb = vec![0u8; (w * h * 3) as usize];
     png(BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area()).map_err(fail)?;

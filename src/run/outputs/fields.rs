@@ -1,8 +1,9 @@
-//! `fields/depth_<t>.asc`: the depth on the scene's field grid at each of `time.fields`.
+//! `fields/depth_<t>.asc` (or `.tif`, `output.format`): the depth on the scene's field grid at
+//! each of `time.fields`.
 
 use super::{Output, Sample};
 use crate::error::{Error, Result};
-use crate::report::{raster, write_atomic};
+use crate::report::raster;
 use crate::run::time_label;
 use crate::scene::Scene;
 use std::path::{Path, PathBuf};
@@ -32,8 +33,14 @@ impl Output for DepthFields {
         if !self.times.contains(&at.t) {
             return Ok(());
         }
-        let path = self.dir.join(format!("depth_{}.asc", time_label(at.t)));
-        let grid = &at.scene.field_grid;
-        write_atomic(&path, raster::asc(grid, at.depth()?, -9999.0).as_bytes())
+        let stem = self.dir.join(format!("depth_{}", time_label(at.t)));
+        let scene = at.scene;
+        raster::write(
+            &stem,
+            &scene.field_grid,
+            at.depth()?,
+            scene.terrain.georef.as_ref(),
+            scene.spec.output.format,
+        )
     }
 }

@@ -4,10 +4,11 @@
 
 mod fields;
 mod frames;
+pub mod gauge_summary;
 mod gauges;
 mod log;
 mod map;
-mod max_depth;
+mod rasters;
 mod stats;
 
 pub use fields::DepthFields;
@@ -15,7 +16,7 @@ pub use frames::{render_context, FrameOptions, Frames};
 pub use gauges::Gauges;
 pub use log::{say, LogLines};
 pub use map::DashboardFeed;
-pub use max_depth::MaxDepth;
+pub use rasters::Rasters;
 pub use stats::StatsStream;
 
 use super::{Event, RunOptions};
@@ -122,8 +123,8 @@ pub fn standard<'e, 'f: 'e>(
     if !scene.spec.time.fields.is_empty() {
         v.push(Box::new(DepthFields::create(dir, scene)?));
     }
-    if scene.spec.output.max_depth {
-        v.push(Box::new(MaxDepth::new(dir, scene)));
+    if scene.spec.output.rasters {
+        v.push(Box::new(Rasters::new(dir, scene)));
     }
     let rate = RenderRate::default();
     if let Some(f) = &opts.frames {
