@@ -570,9 +570,33 @@ fn resume_from_a_checkpoint_with_impossible_lengths_is_bad_input() {
     assert!(err.contains("flood rasters"), "{err}");
     for (f, b) in ["stats.jsonl", "max_depth.asc", "run.json"]
         .iter()
-        .zip(before)
+        .zip(&before)
     {
-        assert_eq!(std::fs::read(run.join(f)).unwrap(), b, "{f} was changed");
+        assert_eq!(&std::fs::read(run.join(f)).unwrap(), b, "{f} was changed");
+    }
+    // A checkpoint without the rasters' section (an older freshet's, or `output.rasters` off):
+    // refused, not resumed with the maxima restarted over the rasters already written.
+    let mut header: serde_json::Value = serde_json::from_slice(&good[16..16 + header_len]).unwrap();
+    header["sections"].as_array_mut().unwrap().remove(k);
+    let header = serde_json::to_vec(&header).unwrap();
+    let mut no_rasters = good[..8].to_vec();
+    no_rasters.extend_from_slice(&(header.len() as u64).to_le_bytes());
+    no_rasters.extend_from_slice(&header);
+    no_rasters.extend_from_slice(&body[..offset as usize]);
+    no_rasters.extend_from_slice(&body[(offset + len) as usize..]);
+    std::fs::write(&ckpt, &no_rasters).unwrap();
+    let o = Command::new(bin())
+        .args(["run", "--resume", run.to_str().unwrap(), "--headless"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "no rasters section: {err}");
+    assert!(err.contains("no 'rasters' section"), "{err}");
+    for (f, b) in ["stats.jsonl", "max_depth.asc", "run.json"]
+        .iter()
+        .zip(&before)
+    {
+        assert_eq!(&std::fs::read(run.join(f)).unwrap(), b, "{f} was changed");
     }
 }
 

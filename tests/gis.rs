@@ -395,3 +395,27 @@ fn terrain_epsg_names_a_system_the_file_does_not_and_is_refused_against_one_it_d
         "{msg}"
     );
 }
+
+#[test]
+fn a_dem_in_degrees_that_no_reader_converts_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dem = tmp.path().join("deg.asc");
+    std::fs::write(
+        &dem,
+        "ncols 3\nnrows 3\nxllcorner 150.0\nyllcorner -33.0\ncellsize 0.001\n1 2 3\n4 5 6\n7 8 9\n",
+    )
+    .unwrap();
+    std::fs::write(
+        tmp.path().join("deg.prj"),
+        "Projection GEOGRAPHIC\nDatum WGS84\nUnits DD\n",
+    )
+    .unwrap();
+    let scene = "[terrain]\nkind = \"file\"\npath = \"deg.asc\"\n[[water]]\nregion = { rect = [-1e9, -1e9, 1e9, 1e9] }\ndepth = 1.0\n";
+    let e = freshet::scene::Scene::from_text(scene, "d.toml", "d", tmp.path(), &[]).unwrap_err();
+    assert_eq!(e.exit_code(), 2);
+    let msg = e.to_string();
+    assert!(
+        msg.contains("d.toml:3") && msg.contains("degrees") && msg.contains("EPSG:4326"),
+        "{msg}"
+    );
+}

@@ -40,7 +40,7 @@ pub fn encode(
     let nw = g.to_crs(grid.origin + DVec2::new(0.0, ny as f64 * grid.dy));
     let cell = g.scale * DVec2::new(grid.dx, grid.dy);
     let (keys, ascii) = directory(georef);
-    let err = |e: tiff::TiffError| Error::bad(format!("GeoTIFF encoding failed: {e}"));
+    let err = |e: tiff::TiffError| Error::run(format!("GeoTIFF encoding failed: {e}"));
     let mut buf = Cursor::new(Vec::new());
     {
         let mut enc = TiffEncoder::new(&mut buf).map_err(err)?;
@@ -78,7 +78,16 @@ fn directory(georef: Option<&Georef>) -> (Vec<u16>, String) {
         entries.push([geokey::MODEL_TYPE, 0, 1, model]);
         entries.push([geokey::RASTER_TYPE, 0, 1, geokey::PIXEL_IS_AREA]);
         if let Some(c) = &g.citation {
-            let text = format!("{}|", c.replace('|', "/"));
+            // GeoAsciiParams is ASCII: other characters (a "Zürich" in a .prj) become '?'.
+            let clean: String = c
+                .chars()
+                .map(|ch| match ch {
+                    '|' => '/',
+                    ' '..='~' => ch,
+                    _ => '?',
+                })
+                .collect();
+            let text = format!("{clean}|");
             entries.push([
                 geokey::CITATION,
                 geokey::ASCII_PARAMS_TAG,
@@ -87,11 +96,15 @@ fn directory(georef: Option<&Georef>) -> (Vec<u16>, String) {
             ]);
             ascii.push_str(&text);
         }
-        let code = g.epsg.unwrap_or(32767);
-        if g.geographic {
-            entries.push([geokey::GEOGRAPHIC_TYPE, 0, 1, code]);
-        } else {
-            entries.push([geokey::PROJECTED_TYPE, 0, 1, code]);
+        // Without a code the system is left to the citation: a "user-defined" 32767 would
+        // need its parameters written out too.
+        if let Some(code) = g.epsg {
+            let id = if g.geographic {
+                geokey::GEOGRAPHIC_TYPE
+            } else {
+                geokey::PROJECTED_TYPE
+            };
+            entries.push([id, 0, 1, code]);
         }
     } else {
         entries.push([geokey::RASTER_TYPE, 0, 1, geokey::PIXEL_IS_AREA]);

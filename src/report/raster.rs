@@ -36,6 +36,15 @@ impl Format {
     }
 }
 
+/// `<stem>.<ext>`: the extension added, not substituted (a stem like `depth_2.24285` keeps its
+/// decimals).
+pub fn with_ext(stem: &Path, ext: &str) -> std::path::PathBuf {
+    let mut s = stem.as_os_str().to_os_string();
+    s.push(".");
+    s.push(ext);
+    s.into()
+}
+
 /// Writes `values` (row 0 south) as `<stem>.asc` and/or `<stem>.tif`, each atomically.
 pub fn write(
     stem: &Path,
@@ -46,16 +55,18 @@ pub fn write(
 ) -> Result<()> {
     if format.asc() {
         write_atomic(
-            &stem.with_extension("asc"),
+            &with_ext(stem, "asc"),
             asc(grid, values, NODATA, georef).as_bytes(),
         )?;
         if let Some(prj) = georef.and_then(|g| g.prj.as_deref()) {
-            write_atomic(&stem.with_extension("prj"), prj.as_bytes())?;
+            write_atomic(&with_ext(stem, "prj"), prj.as_bytes())?;
         }
     }
     if format.tif() {
-        let bytes = geotiff::encode(grid, values, NODATA, georef)?;
-        write_atomic(&stem.with_extension("tif"), &bytes)?;
+        let path = with_ext(stem, "tif");
+        let bytes = geotiff::encode(grid, values, NODATA, georef)
+            .map_err(|e| crate::error::Error::run(format!("{}: {e}", path.display())))?;
+        write_atomic(&path, &bytes)?;
     }
     Ok(())
 }
@@ -90,4 +101,15 @@ pub fn asc(grid: &GridSpec, values: &[f64], nodata: f64, georef: Option<&Georef>
         s.push('\n');
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_extension_is_added_to_a_stem_with_decimals() {
+        let p = with_ext(Path::new("fields/depth_2.24285"), "tif");
+        assert_eq!(p, Path::new("fields/depth_2.24285.tif"));
+    }
 }

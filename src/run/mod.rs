@@ -323,8 +323,15 @@ pub fn run(
 /// Each output's checkpointed section fits it (checked before any output restores anything).
 fn check_sections(outputs: &[Box<dyn Output + '_>], c: &checkpoint::Checkpoint) -> Result<()> {
     for o in outputs {
-        if let Some(bytes) = c.section(o.name()) {
-            o.check(bytes)?;
+        match c.section(o.name()) {
+            Some(bytes) => o.check(bytes)?,
+            None if o.needs_section() => {
+                return Err(crate::error::Error::bad(format!(
+                    "checkpoint: no '{}' section (written by an older freshet, or with that output off): resuming would restart it and overwrite what it wrote; start a new run",
+                    o.name()
+                )))
+            }
+            None => {}
         }
     }
     Ok(())

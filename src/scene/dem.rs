@@ -346,9 +346,15 @@ fn geokeys<R: std::io::Read + std::io::Seek>(
 /// An ESRI ASCII grid's coordinate system from the `.prj` beside it, when there is one.
 fn prj_beside(path: &Path) -> Option<Georef> {
     let text = std::fs::read_to_string(path.with_extension("prj")).ok()?;
+    let epsg = super::georef::epsg_from_prj(&text);
+    let keyword_geographic = text
+        .lines()
+        .any(|l| l.split_whitespace().eq(["Projection", "GEOGRAPHIC"]));
     Some(Georef {
-        epsg: super::georef::epsg_from_prj(&text),
-        geographic: text.contains("GEOGCS[") && !text.contains("PROJCS["),
+        epsg,
+        geographic: (text.contains("GEOGCS[") && !text.contains("PROJCS["))
+            || keyword_geographic
+            || epsg.is_some_and(|c| (4001..5000).contains(&c)),
         citation: Some(super::georef::citation_from_prj(&text)),
         prj: Some(text),
         ..Georef::identity()

@@ -56,17 +56,14 @@ impl Georef {
 /// is the system's own; else a `WGS_1984_UTM_Zone_56S`-style name). `None` when it says neither.
 pub fn epsg_from_prj(text: &str) -> Option<u16> {
     if text.contains('[') {
-        if let Some(code) = text
-            .rsplit("AUTHORITY[")
-            .next()
-            .filter(|_| text.contains("AUTHORITY["))
-            .and_then(|a| a.split(',').nth(1))
-            .map(|c| c.trim_matches(|ch: char| !ch.is_ascii_digit()))
-            .and_then(|c| c.parse().ok())
-        {
+        if let Some(code) = root_epsg(text) {
             return Some(code);
         }
-        let up = text.to_ascii_uppercase().replace([' ', '_'], "");
+        // `TOWGS84[` is a datum shift, not the datum.
+        let up = text
+            .to_ascii_uppercase()
+            .replace("TOWGS84", "")
+            .replace([' ', '_'], "");
         let i = up.find("WGS1984UTMZONE").map(|i| i + 14).or_else(|| {
             up.contains("WGS84")
                 .then(|| up.find("UTMZONE").map(|i| i + 7))
@@ -93,6 +90,29 @@ pub fn epsg_from_prj(text: &str) -> Option<u16> {
     }
     if kv.get("projection").map(String::as_str) == Some("GEOGRAPHIC") && datum == "WGS84" {
         return Some(4326);
+    }
+    None
+}
+
+/// The `AUTHORITY["EPSG","…"]` of the WKT's root system itself (at bracket depth 1), not one of
+/// its parts' (a unit's 9001, a datum's 6326).
+fn root_epsg(wkt: &str) -> Option<u16> {
+    let mut depth = 0usize;
+    let bytes = wkt.as_bytes();
+    for (i, &b) in bytes.iter().enumerate() {
+        match b {
+            b'[' | b'(' => depth += 1,
+            b']' | b')' => depth = depth.saturating_sub(1),
+            b'A' if depth == 1 && wkt[i..].starts_with("AUTHORITY[") => {
+                let inner = &wkt[i + 10..];
+                let inner = &inner[..inner.find(']')?];
+                let mut parts = inner.split(',').map(|p| p.trim().trim_matches('"'));
+                if parts.next()?.eq_ignore_ascii_case("EPSG") {
+                    return parts.next()?.parse().ok();
+                }
+            }
+            _ => {}
+        }
     }
     None
 }
@@ -135,6 +155,11 @@ mod tests {
         assert_eq!(epsg_from_prj(esri), Some(32756));
         assert_eq!(citation_from_prj(esri), "WGS_1984_UTM_Zone_56S");
         assert_eq!(epsg_from_prj("Projection LAMBERT\nDatum NAD27\n"), None);
+        // A custom projection: the unit's and the datum's codes are not the system's.
+        let custom = r#"PROJCS["custom",GEOGCS["GRS 1980",DATUM["ETRS89",SPHEROID["GRS 1980",6378137,298.25],TOWGS84[0,0,0],AUTHORITY["EPSG","6258"]]],UNIT["metre",1,AUTHORITY["EPSG","9001"]]]"#;
+        assert_eq!(epsg_from_prj(custom), None);
+        let esri_auth = r#"PROJCS["x",GEOGCS["y"],AUTHORITY["ESRI","102001"]]"#;
+        assert_eq!(epsg_from_prj(esri_auth), None);
         assert_eq!(epsg_from_prj(""), None);
     }
 }

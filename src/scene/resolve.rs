@@ -137,6 +137,12 @@ fn load_terrain(t: &TerrainSpec, base: &Path, ctx: &Ctx) -> Result<Heightfield> 
         };
         let mut hf = super::dem::read_dem(&file, &opts)?;
         if let Some(code) = t.epsg {
+            if !(1..32767).contains(&code) {
+                return Err(ctx.at(
+                    "terrain.epsg",
+                    format!("terrain.epsg = {code}: an EPSG code is 1 … 32766"),
+                ));
+            }
             let g = hf
                 .georef
                 .get_or_insert_with(super::georef::Georef::identity);
@@ -156,6 +162,27 @@ fn load_terrain(t: &TerrainSpec, base: &Path, ctx: &Ctx) -> Result<Heightfield> 
                     g.geographic = (4001..5000).contains(&code);
                 }
             }
+        }
+        // Cells in degrees used as metres would make a 3-arc-second DEM 8 cm wide. Only the
+        // `.npz` reader converts them (its georef then maps metres back to degrees).
+        if let Some(g) = hf
+            .georef
+            .as_ref()
+            .filter(|g| g.geographic && g.scale == glam::DVec2::ONE)
+        {
+            let key = if t.epsg.is_some() {
+                "terrain.epsg"
+            } else {
+                "terrain.path"
+            };
+            return Err(ctx.at(
+                key,
+                format!(
+                    "{} is in geographic coordinates ({}): its cells are degrees, and freshet needs a projected DEM in metres (reproject it, e.g. gdalwarp -t_srs EPSG:<UTM zone>)",
+                    file.display(),
+                    g.describe()
+                ),
+            ));
         }
         if t.nodata == NoDataPolicy::Refuse {
             if let Some(k) = hf.nodata.iter().position(|&b| b) {

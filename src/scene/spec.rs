@@ -366,7 +366,7 @@ pub struct OutputSpec {
     pub wet_depth: f64,
     /// Write the flood rasters: largest depth, largest speed, highest level and arrival time
     /// (`max_depth`, `max_speed`, `max_stage`, `arrival_time`, each `.asc`, `.tif`, `.png`).
-    #[serde(default = "d_true")]
+    #[serde(default = "d_true", alias = "max_depth")]
     pub rasters: bool,
     /// Depth (m) the arrival time waits for.
     #[serde(default = "d_arrival")]

@@ -69,14 +69,14 @@ pub fn read_series(path: &Path, n: usize) -> Result<Series> {
             .map(|x| x.trim().parse::<f64>())
             .collect::<std::result::Result<_, _>>()
             .map_err(|_| {
-                Error::bad(format!(
+                Error::run(format!(
                     "{}:{}: not a row of numbers: '{line}'",
                     path.display(),
                     ln + 1
                 ))
             })?;
         if v.len() != 1 + 2 * n {
-            return Err(Error::bad(format!(
+            return Err(Error::run(format!(
                 "{}:{}: {} columns, {} expected",
                 path.display(),
                 ln + 1,

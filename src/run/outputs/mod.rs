@@ -94,6 +94,11 @@ pub trait Output {
     fn check(&self, _bytes: &[u8]) -> Result<()> {
         Ok(())
     }
+    /// Whether a checkpoint without this output's section must be refused (its state cannot
+    /// be rebuilt from the files, and starting it afresh would silently overwrite them).
+    fn needs_section(&self) -> bool {
+        false
+    }
     /// Restores [`Output::save`]'s bytes when a run resumes.
     fn restore(&mut self, _bytes: &[u8]) -> Result<()> {
         Ok(())

@@ -177,7 +177,7 @@ impl Output for Rasters {
                     range: None,
                 };
                 write_png(
-                    &path.with_extension("png"),
+                    &raster::with_ext(&path, "png"),
                     &self.grid,
                     &shown,
                     shade,
@@ -202,6 +202,10 @@ impl Output for Rasters {
         }
         out.extend(s.last_t.to_le_bytes());
         out
+    }
+
+    fn needs_section(&self) -> bool {
+        true
     }
 
     fn check(&self, bytes: &[u8]) -> Result<()> {
