@@ -40,9 +40,7 @@ impl Hillshade {
         for j in 0..grid.ny {
             for i in 0..grid.nx {
                 let p = grid.center(i, j);
-                let ti = ((p.x / t.dx).floor().max(0.0) as usize).min(t.nx - 1);
-                let tj = ((p.y / t.dy).floor().max(0.0) as usize).min(t.ny - 1);
-                if t.nodata[tj * t.nx + ti] {
+                if t.nodata_at(p) {
                     shade.push(f64::NAN);
                     continue;
                 }

@@ -127,6 +127,13 @@ impl Heightfield {
     }
 
     #[inline]
+    /// Whether the DEM cell under `p` (local coordinates, clamped to the grid) is NoData.
+    pub fn nodata_at(&self, p: DVec2) -> bool {
+        let i = ((p.x / self.dx).floor().max(0.0) as usize).min(self.nx - 1);
+        let j = ((p.y / self.dy).floor().max(0.0) as usize).min(self.ny - 1);
+        self.nodata[j * self.nx + i]
+    }
+
     pub fn height_at(&self, p: DVec2) -> f64 {
         self.sample(p).0
     }

@@ -54,9 +54,7 @@ impl Rasters {
             for i in 0..grid.nx {
                 let p = grid.center(i, j);
                 ground.push(t.height_at(p));
-                let ti = ((p.x / t.dx).floor().max(0.0) as usize).min(t.nx - 1);
-                let tj = ((p.y / t.dy).floor().max(0.0) as usize).min(t.ny - 1);
-                nodata.push(t.nodata[tj * t.nx + ti]);
+                nodata.push(t.nodata_at(p));
             }
         }
         let out = &scene.spec.output;
