@@ -159,6 +159,35 @@ pub enum Command {
         #[arg(long)]
         case: Option<String>,
     },
+    /// The paper's experiments as measured tables: Fig. 8 (the restraint on and off), Fig. 9
+    /// (obstacles), Table 3 (steps/s at 12k and 60k particles, with and without rendering);
+    /// writes <name>.md, .csv and .json; exit 1 where a claim of the paper does not hold.
+    Paper {
+        /// Which, comma-separated [default: all].
+        #[arg(value_enum, value_delimiter = ',')]
+        experiments: Vec<crate::paper::Experiment>,
+        /// Backends, comma-separated.
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "cpu,gpu")]
+        backend: Vec<BackendChoice>,
+        /// Directory holding freshet's scenes.
+        #[arg(long, default_value = "scenes")]
+        scenes: PathBuf,
+        /// Directory for the tables.
+        #[arg(long, default_value = "out/paper")]
+        out: PathBuf,
+        /// Table 3: particle counts, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "12000,60000")]
+        particles: Vec<u64>,
+        /// Table 3: timed steps per row.
+        #[arg(long, default_value_t = 100)]
+        steps: u64,
+        /// Table 3: frame size of the rendered rows, WIDTHxHEIGHT.
+        #[arg(long, default_value = "1280x720", value_parser = parse_size)]
+        size: (u32, u32),
+        /// Table 3: leave out the rows with rendering.
+        #[arg(long)]
+        no_render: bool,
+    },
     /// Analytic benchmarks: error against run time, per spacing.
     Validate {
         /// Directory holding the validation scenes.

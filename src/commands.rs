@@ -64,6 +64,27 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Some(Command::Stress { backend, out, case }) => {
             crate::stress::cmd_stress(&backend, &out, case.as_deref())
         }
+        Some(Command::Paper {
+            experiments,
+            backend,
+            scenes,
+            out,
+            particles,
+            steps,
+            size,
+            no_render,
+        }) => crate::paper::cmd_paper(&crate::paper::Request {
+            experiments,
+            backends: backend,
+            scenes,
+            out,
+            table3: crate::paper::table3::Options {
+                particles,
+                steps,
+                size,
+                render: !no_render,
+            },
+        }),
         Some(Command::Validate {
             scenes,
             backend,
@@ -219,7 +240,7 @@ fn cmd_run(a: RunArgs, frames: Option<FrameOptions>) -> Result<()> {
     });
     // Rendering needs an adapter, and the frames must fit it: said before anything is written.
     if let Some(f) = &frames {
-        let ctx = crate::run::outputs::render_context()?;
+        let ctx = crate::render::feed::render_context()?;
         f.settings.check(&ctx.limits)?;
     }
     let progress_bar = frames.as_ref().is_some_and(|f| f.progress);

@@ -15,6 +15,7 @@ pub mod dashboard;
 pub mod error;
 pub mod gpu;
 pub mod model;
+pub mod paper;
 pub mod render;
 pub mod report;
 pub mod run;

@@ -1,6 +1,6 @@
 //! Every shipped scene, on the CPU and (with an adapter) the GPU backend: runs, conserves volume
-//! to 1e-6, produces no NaN, keeps particles out of obstacles; the restraint A/B of the paper's
-//! Fig. 8; falling water, inflows and open edges; the plan only holds what a scene uses.
+//! to 1e-6, produces no NaN, keeps particles out of obstacles; falling water, inflows and open
+//! edges; the plan only holds what a scene uses. (The paper's Figs. 8 and 9: tests/paper.rs.)
 
 mod common;
 use common::{backend, backends, scene};
@@ -112,86 +112,6 @@ fn every_shipped_scene_keeps_its_invariants() {
         for on in backends() {
             run_checked(f, &[], until, on);
         }
-    }
-}
-
-#[test]
-fn restraint_lowers_density_spread_and_p99_speed() {
-    for on in backends() {
-        let (spread_on, p99_on) = run_checked(
-            "noisy_restraint.toml",
-            &["model.restraint.enabled=true"],
-            None,
-            on,
-        );
-        let (spread_off, p99_off) = run_checked(
-            "noisy_restraint.toml",
-            &["model.restraint.enabled=false"],
-            None,
-            on,
-        );
-        eprintln!(
-            "{on:?}: restraint on: mean density spread {spread_on:.4}, mean p99 speed {p99_on:.3} m/s"
-        );
-        eprintln!(
-            "{on:?}: restraint off: mean density spread {spread_off:.4}, mean p99 speed {p99_off:.3} m/s"
-        );
-        assert!(
-            spread_on < spread_off,
-            "{on:?}: density spread {spread_on} !< {spread_off}"
-        );
-        assert!(p99_on < p99_off, "{on:?}: p99 speed {p99_on} !< {p99_off}");
-    }
-}
-
-/// The paper's Fig. 9: the dam break reaches the cylinder and the box, flows around them and on
-/// downstream, and no particle is ever inside either (checked every 0.05 s, less time than a
-/// particle at 5 m/s needs to cross a tenth of the cylinder).
-#[test]
-fn obstacles_stop_the_flow_from_passing_through() {
-    let s = scene("obstacles.toml", &[]);
-    assert!(
-        CpuBackend::new(&s).unwrap().boundary_count() > 100,
-        "cylinder and box are sampled by boundary particles"
-    );
-    let (cyl_x, cyl_y, cyl_r) = (15.0, 6.0, 1.5);
-    for on in backends() {
-        let mut b = backend(&s, on);
-        let mut t = 0.0;
-        let mut touched = false;
-        while t < 4.0 - 1e-9 {
-            t += 0.05;
-            b.advance_to(t).unwrap();
-            let snap = b.snapshot().unwrap();
-            for (k, p) in snap.pos.iter().enumerate() {
-                for o in &s.obstacles {
-                    assert!(
-                        !o.contains(*p),
-                        "{on:?}: particle #{} inside an obstacle at t = {t:.2} s",
-                        snap.id[k]
-                    );
-                }
-                let r = ((p.x - cyl_x).powi(2) + (p.y - cyl_y).powi(2)).sqrt();
-                touched |= r < cyl_r + 0.3;
-            }
-        }
-        let snap = b.snapshot().unwrap();
-        let past = snap
-            .pos
-            .iter()
-            .filter(|p| p.x > cyl_x + cyl_r + 1.0)
-            .count();
-        let beside = snap
-            .pos
-            .iter()
-            .filter(|p| (p.x - cyl_x).abs() < 0.5 && (p.y - cyl_y).abs() > cyl_r)
-            .count();
-        eprintln!(
-            "{on:?}: at t = 4 s, {past} particles downstream of the cylinder, {beside} beside it"
-        );
-        assert!(touched, "{on:?}: the water reached the cylinder");
-        assert!(beside > 0, "{on:?}: water flows around the cylinder");
-        assert!(past > 100, "{on:?}: and on downstream ({past} particles)");
     }
 }
 

@@ -29,7 +29,7 @@ pub fn run_one(n: u64, width: u32, height: u32, frames: u32) -> Result<RenderRow
     let scene = super::scene(n)?;
     let snap = CpuBackend::new(&scene)?.snapshot()?;
     let water = instances(&scene, &snap);
-    let ctx = crate::run::outputs::render_context()?;
+    let ctx = crate::render::feed::render_context()?;
     let settings = RenderSettings::for_scene(&scene, width, height);
     let mut r = Renderer::new(ctx, &scene, settings)?;
     for _ in 0..2 {

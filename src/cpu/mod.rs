@@ -107,7 +107,13 @@ impl CpuBackend {
             prm,
             terrain: terrain.clone(),
             spacing: scene.spacing,
-            obstacles: scene.obstacles.clone(),
+            // The guard's regions (the GPU backend takes its geometry table from here too);
+            // the boundary particles above are sampled from the scene's obstacles either way.
+            obstacles: if scene.spec.model.obstacle_guard {
+                scene.obstacles.clone()
+            } else {
+                Vec::new()
+            },
             outflows: scene.outflows.clone(),
             friction_zones: scene.friction_zones.clone(),
             bnd: Boundary {

@@ -9,6 +9,7 @@
 
 pub mod camera;
 mod composite;
+pub mod feed;
 mod filter;
 pub mod frames;
 pub mod instances;

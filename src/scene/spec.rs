@@ -228,6 +228,11 @@ pub struct ModelSpec {
     pub water_density: f64,
     #[serde(default)]
     pub restraint: RestraintSpec,
+    /// The geometric guard behind the obstacles' boundary particles: a particle found inside an
+    /// obstacle after the drift is put back just outside it. `false` leaves the boundary
+    /// particles alone to stop the water (to measure them: `freshet paper fig9`).
+    #[serde(default = "d_true")]
+    pub obstacle_guard: bool,
 }
 
 fn d_alpha() -> f64 {

@@ -5,12 +5,10 @@
 use super::{Ending, Output, RenderRate, Sample};
 use crate::backend::DeviceParticles;
 use crate::error::{Error, Result};
-use crate::gpu::GpuContext;
+use crate::render::feed::{renderer_for, submit_state, Fed};
 use crate::render::frames::FrameWriter;
 use crate::render::video::{self, Assembled};
-use crate::render::{
-    instances, RenderSettings, RenderedFrame, Renderer, Water, WaterKind, WaterMesh, PASSES,
-};
+use crate::render::{RenderSettings, RenderedFrame, Renderer, WaterKind, PASSES};
 use crate::scene::Scene;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
@@ -26,16 +24,6 @@ pub struct FrameOptions {
     pub at: Option<f64>,
     /// A progress bar on stderr (frames, frames/s, ETA).
     pub progress: bool,
-}
-
-/// The render device, or the reason there is none (bad input: exit 2).
-pub fn render_context() -> Result<GpuContext> {
-    GpuContext::for_rendering()?.ok_or_else(|| {
-        Error::bad(
-            "rendering needs a GPU adapter and none was found (a software one will do: install \
-             mesa-vulkan-drivers for lavapipe); the solver alone runs without one: freshet run",
-        )
-    })
 }
 
 /// Time statistics of one pass over the frames (ms).
@@ -107,18 +95,7 @@ impl Frames {
         rate: RenderRate,
         device: Option<DeviceParticles>,
     ) -> Result<Frames> {
-        // On the solver's own device where it has one (the particles then never cross the
-        // host), else on a render device of its own.
-        let shared = device.filter(|_| opts.settings.water == WaterKind::Particles);
-        let on_device = shared.is_some();
-        let ctx = match shared {
-            Some(d) => d.ctx,
-            None => render_context()?,
-        };
-        let mut renderer = Renderer::new(ctx, scene, opts.settings.clone())?;
-        if on_device {
-            renderer.draw_device_particles(scene)?;
-        }
+        let (renderer, on_device) = renderer_for(scene, opts.settings.clone(), device)?;
         let frames_dir = dir.join("frames");
         let threads = std::thread::available_parallelism()
             .map(|n| n.get())
@@ -233,27 +210,16 @@ impl Output for Frames {
         } else {
             0.0
         };
-        let device = at
-            .backend
-            .device_particles()
-            .filter(|_| self.on_device && self.renderer.calibrated());
-        match (self.opts.settings.water, device) {
-            (WaterKind::Particles, Some(dp)) => {
-                self.renderer.submit(self.next, Water::Device(&dp), f)?;
-            }
-            (WaterKind::Particles, None) => {
-                let water = instances(at.scene, &at.backend.snapshot()?);
-                self.renderer
-                    .submit(self.next, Water::Particles(&water), f)?;
-                self.host_frames += 1;
-            }
-            (WaterKind::Mesh, _) => {
-                let grid = WaterMesh::grid(at.scene);
-                let depth = at.backend.depth_field(&grid)?;
-                let speed = at.backend.speed_field(&grid)?;
-                let mesh = WaterMesh::new(at.scene, &grid, &depth, &speed);
-                self.renderer.submit(self.next, Water::Mesh(&mesh), f)?;
-            }
+        let fed = submit_state(
+            &mut self.renderer,
+            at.backend,
+            at.scene,
+            self.next,
+            f,
+            self.on_device,
+        )?;
+        if fed == Fed::Host && self.opts.settings.water == WaterKind::Particles {
+            self.host_frames += 1;
         }
         self.submit.add(start.elapsed().as_secs_f64() * 1e3);
         self.next += 1;

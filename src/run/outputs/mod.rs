@@ -12,7 +12,7 @@ mod rasters;
 mod stats;
 
 pub use fields::DepthFields;
-pub use frames::{render_context, FrameOptions, Frames};
+pub use frames::{FrameOptions, Frames};
 pub use gauges::Gauges;
 pub use log::{say, LogLines};
 pub use map::DashboardFeed;
