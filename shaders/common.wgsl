@@ -139,6 +139,17 @@ struct Control {
     // density evaluations of ρ(h), candidates visited and accepted over those evaluations,
     // forces candidates visited and accepted; three words spare.
     census: array<atomic<u32>, 8>,
+    // This step's grid (sort.wgsl `grid`): a window of whole cells over the sheet, its first
+    // cell counted from the domain's origin; and the sheet's cell bounds `bounds` reduces for
+    // it (reset after use). Cells keep their place in the domain, so the window changes which
+    // cells are stored, never which particles share a cell or the order of any sum.
+    gx0: i32,
+    gy0: i32,
+    lo_x: atomic<i32>,
+    lo_y: atomic<i32>,
+    hi_x: atomic<i32>,
+    hi_y: atomic<i32>,
+    spare: array<u32, 2>,
 }
 
 @group(0) @binding(0) var<uniform> prm: Params;
@@ -385,9 +396,14 @@ fn cell_index(p: vec2<f32>) -> u32 {
     return j * ctl.nx + i;
 }
 
-// Grid cell of a point (unclamped; neighbour loops clip to the grid).
-fn cell_of(p: vec2<f32>) -> vec2<i32> {
+// The domain's cell of a point, counted from its origin.
+fn domain_cell(p: vec2<f32>) -> vec2<i32> {
     return vec2<i32>(floor(p / ctl.cell));
+}
+
+// Grid cell of a point within this step's window (unclamped; neighbour loops clip to it).
+fn cell_of(p: vec2<f32>) -> vec2<i32> {
+    return domain_cell(p) - vec2<i32>(ctl.gx0, ctl.gy0);
 }
 
 // The neighbour search around a point visits ROWS grid rows around each of its images.
@@ -435,14 +451,16 @@ fn search_row_within(x: vec2<f32>, k: u32, reach: f32) -> Row {
     let c = cell_of(q);
     let cy = c.y + i32(k % ROWS) - REACH;
     let cell = ctl.cell;
-    // Distance from q to the row's band of y, then the half-width of the disc there.
-    let gap = max(max(f32(cy) * cell - q.y, q.y - f32(cy + 1) * cell), 0.0);
+    // Distance from q to the row's band of y (its place in the domain), then the half-width
+    // of the disc there.
+    let ay = cy + ctl.gy0;
+    let gap = max(max(f32(ay) * cell - q.y, q.y - f32(ay + 1) * cell), 0.0);
     if (gap >= rr) {
         return Row(q, im.xy, im.zw, vec2<u32>(0u), e);
     }
     let w = sqrt(rr * rr - gap * gap) * (1.0 + 1e-5) + slack;
-    let a = max(i32(floor((q.x - w) / cell)), c.x - REACH);
-    let b = min(i32(floor((q.x + w) / cell)), c.x + REACH);
+    let a = max(i32(floor((q.x - w) / cell)) - ctl.gx0, c.x - REACH);
+    let b = min(i32(floor((q.x + w) / cell)) - ctl.gx0, c.x + REACH);
     return Row(q, im.xy, im.zw, cols_span(a, b, cy), e);
 }
 

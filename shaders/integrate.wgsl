@@ -54,14 +54,10 @@ fn step_begin() {
     ctl.remaining = rem - dt;
     ctl.elapsed += dt;
     // This step's search radius: 1.25 × the largest h, within [h0, h_max], as the CPU's grid
-    // cell (CpuBackend::rebuild_sheet); the grid's cells are 1/REACH of it.
+    // cell (CpuBackend::rebuild_sheet); the grid's cells are 1/REACH of it. Which cells the
+    // grid holds, the sort decides once the particles have moved (sort.wgsl `grid`).
     let hmax = max(bitcast<f32>(atomicLoad(&ctl.hmax_bits)), prm.h0);
-    let cell = clamp(1.25 * hmax, prm.h0, prm.h_max) / f32(REACH);
-    ctl.cell = cell;
-    ctl.nx = max(u32(ceil(prm.width / cell)), 1u);
-    ctl.ny = max(u32(ceil(prm.height / cell)), 1u);
-    ctl.ncells = ctl.nx * ctl.ny;
-    ctl.nblocks = (ctl.ncells + 2u + 255u) / 256u;
+    ctl.cell = clamp(1.25 * hmax, prm.h0, prm.h_max) / f32(REACH);
     atomicStore(&ctl.rate_bits, 0u);
     atomicStore(&ctl.accdt_bits, 0x7f7fffffu);
     atomicStore(&ctl.hmax_bits, 0u);

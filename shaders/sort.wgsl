@@ -1,5 +1,7 @@
 // Neighbour grid by counting sort (Hoetzlein 2014), the twin of src/cpu/grid.rs, and the
 // reorder of every particle attribute into cell order:
+//   bounds (per particle: the sheet's extent in cells) → grid (one thread: the window of cells
+//   this step stores, the sheet's extent and a cell around it, within the domain) →
 //   clear (per cell) → count (per particle, atomics) → scan_blocks (per 256 cells) →
 //   scan_totals (one workgroup over the block totals) → add_offsets (per cell) →
 //   scatter (per particle, atomics) → order_cells (per cell, by particle id) → reorder (per
@@ -27,10 +29,66 @@ fn key_of(slot: u32) -> u32 {
     return cell_index(pv[slot].xy);
 }
 
+// The per-cell passes stride over the cells (the host sizes their dispatch from the last
+// grid it read back; a larger grid is still covered, by more strides).
+fn stride(nwg: vec3<u32>) -> u32 {
+    return nwg.x * nwg.y * 64u;
+}
+
+@compute @workgroup_size(64)
+fn bounds(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear(gid, nwg);
+    if (ctl.running == 0u || i >= ctl.n_prev) {
+        return;
+    }
+    let z = pz[i].z;
+    if (z > 1.0e38 || (AIRBORNE && is_air(z))) {
+        return;
+    }
+    let c = domain_cell(pv[i].xy);
+    atomicMin(&ctl.lo_x, c.x);
+    atomicMin(&ctl.lo_y, c.y);
+    atomicMax(&ctl.hi_x, c.x);
+    atomicMax(&ctl.hi_y, c.y);
+}
+
+// The window: the sheet's cells and one around them, clipped to the domain's cells (where the
+// binning clamps a particle on the domain's edge, as before). Without a sheet, one cell.
+@compute @workgroup_size(1)
+fn grid() {
+    if (ctl.running == 0u) {
+        return;
+    }
+    let top = vec2<i32>(
+        max(i32(ceil(prm.width / ctl.cell)), 1) - 1,
+        max(i32(ceil(prm.height / ctl.cell)), 1) - 1,
+    );
+    var lo = vec2<i32>(atomicLoad(&ctl.lo_x), atomicLoad(&ctl.lo_y));
+    var hi = vec2<i32>(atomicLoad(&ctl.hi_x), atomicLoad(&ctl.hi_y));
+    if (lo.x > hi.x || lo.y > hi.y) {
+        lo = vec2<i32>(0);
+        hi = vec2<i32>(0);
+    }
+    lo = clamp(lo - 1, vec2<i32>(0), top);
+    hi = clamp(hi + 1, vec2<i32>(0), top);
+    ctl.gx0 = lo.x;
+    ctl.gy0 = lo.y;
+    ctl.nx = u32(hi.x - lo.x + 1);
+    ctl.ny = u32(hi.y - lo.y + 1);
+    ctl.ncells = ctl.nx * ctl.ny;
+    ctl.nblocks = (ctl.ncells + 2u + 255u) / 256u;
+    atomicStore(&ctl.lo_x, 1 << 30u);
+    atomicStore(&ctl.lo_y, 1 << 30u);
+    atomicStore(&ctl.hi_x, -(1 << 30u));
+    atomicStore(&ctl.hi_y, -(1 << 30u));
+}
+
 @compute @workgroup_size(64)
 fn clear(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let c = linear(gid, nwg);
-    if (ctl.running != 0u && c < bins()) {
+    if (ctl.running == 0u) {
+        return;
+    }
+    for (var c = linear(gid, nwg); c < bins(); c += stride(nwg)) {
         atomicStore(&cells[c], 0u);
         atomicStore(&cells[prm.max_cells + 2u + c], 0u);
     }
@@ -59,23 +117,26 @@ fn scan_scratch(t: u32) {
 }
 
 @compute @workgroup_size(256)
-fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     if (ctl.running == 0u) {
         return;
     }
     let t = lid.x;
-    let c = wid.x * BLOCK + t;
-    var v = 0u;
-    if (c < bins()) {
-        v = atomicLoad(&cells[c]);
-    }
-    scratch[t] = v;
-    scan_scratch(t);
-    if (c < bins()) {
-        cell_start[c] = scratch[t] - v;
-    }
-    if (t == BLOCK - 1u) {
-        block_sums[wid.x] = scratch[t];
+    for (var blk = wid.x; blk < ctl.nblocks; blk += nwg.x) {
+        let c = blk * BLOCK + t;
+        var v = 0u;
+        if (c < bins()) {
+            v = atomicLoad(&cells[c]);
+        }
+        scratch[t] = v;
+        scan_scratch(t);
+        if (c < bins()) {
+            cell_start[c] = scratch[t] - v;
+        }
+        if (t == BLOCK - 1u) {
+            block_sums[blk] = scratch[t];
+        }
+        workgroupBarrier();
     }
 }
 
@@ -105,8 +166,10 @@ fn scan_totals(@builtin(local_invocation_id) lid: vec3<u32>) {
 
 @compute @workgroup_size(64)
 fn add_offsets(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let c = linear(gid, nwg);
-    if (ctl.running != 0u && c < bins()) {
+    if (ctl.running == 0u) {
+        return;
+    }
+    for (var c = linear(gid, nwg); c < bins(); c += stride(nwg)) {
         let s = cell_start[c] + block_sums[c / BLOCK];
         cell_start[c] = s;
         if (c == bins() - 1u) {
@@ -131,24 +194,25 @@ fn scatter(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
 // over them in an order-dependent way that feeds back into the state).
 @compute @workgroup_size(64)
 fn order_cells(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let c = linear(gid, nwg);
-    if (ctl.running == 0u || c >= ctl.ncells) {
+    if (ctl.running == 0u) {
         return;
     }
-    // The cell's count is spent (the scan and scatter are done): its word now collects the
-    // cell's largest h in the density pass (`cell_hmax`).
-    atomicStore(&cells[c], 0u);
-    let s = cell_start[c];
-    let e = cell_start[c + 1u];
-    for (var a = s + 1u; a < e; a++) {
-        let v = order[a];
-        let key = ids[v];
-        var b = a;
-        while (b > s && ids[order[b - 1u]] > key) {
-            order[b] = order[b - 1u];
-            b -= 1u;
+    for (var c = linear(gid, nwg); c < ctl.ncells; c += stride(nwg)) {
+        // The cell's count is spent (the scan and scatter are done): its word now collects
+        // the cell's largest h in the density pass (`cell_hmax`).
+        atomicStore(&cells[c], 0u);
+        let s = cell_start[c];
+        let e = cell_start[c + 1u];
+        for (var a = s + 1u; a < e; a++) {
+            let v = order[a];
+            let key = ids[v];
+            var b = a;
+            while (b > s && ids[order[b - 1u]] > key) {
+                order[b] = order[b - 1u];
+                b -= 1u;
+            }
+            order[b] = v;
         }
-        order[b] = v;
     }
 }
 

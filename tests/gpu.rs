@@ -447,3 +447,33 @@ fn gpu_runs_are_reproducible_and_resume_bit_for_bit() {
     assert!(st.removed > 0, "water left through the open edge");
     assert_eq!(d.stats().unwrap().removed, st.removed);
 }
+
+/// The neighbour grid is a window over the water, not the domain: a 20 m pool on a 2 km
+/// plain stores a few hundred cells where the whole domain has some 200 000, and the run
+/// agrees with the CPU reference as on any scene (the window moves no cell boundary).
+#[test]
+fn the_gpu_grid_spans_the_water_not_the_domain() {
+    let text =
+        "name = \"pool\"\n[terrain]\nkind = \"flat\"\nsize = [2000.0, 2000.0]\ncell = 10.0\n\
+                [particles]\nspacing = 1.0\n[time]\nend = 2.0\noutput_every = 1.0\n\
+                [[water]]\nregion = { rect = [990.0, 990.0, 1010.0, 1010.0] }\ndepth = 0.5\n";
+    let dir = tempfile::tempdir().unwrap();
+    let s = Scene::from_text(text, "pool.toml", "pool", dir.path(), &[]).unwrap();
+    let Some(mut g) = gpu(&s) else { return };
+    let mut c = CpuBackend::new(&s).unwrap();
+    g.advance_to(2.0).unwrap();
+    c.advance_to(2.0).unwrap();
+    let (stored, domain) = g.grid_cells();
+    eprintln!("grid: {stored} cells stored of {domain}");
+    assert!(domain > 100_000, "{domain}");
+    assert!(stored > 0 && stored * 100 < domain, "{stored} of {domain}");
+    let (gs, cs) = (g.stats().unwrap(), c.stats().unwrap());
+    close("volume", gs.volume, cs.volume, 1e-5, 0.0);
+    close("max speed", gs.max_speed, cs.max_speed, 2e-2, 1e-3);
+    let grid = s.field_grid;
+    let l1 = rel_l1(
+        &g.depth_field(&grid).unwrap(),
+        &c.depth_field(&grid).unwrap(),
+    );
+    assert!(l1 < 1e-2, "depth fields differ by {l1}");
+}

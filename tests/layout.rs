@@ -222,6 +222,13 @@ fn control() -> Vec<Field> {
         elapsed => "elapsed",
         next_id => "next_id",
         census => "census",
+        gx0 => "gx0",
+        gy0 => "gy0",
+        lo_x => "lo_x",
+        lo_y => "lo_y",
+        hi_x => "hi_x",
+        hi_y => "hi_y",
+        spare => "spare",
     })
 }
 

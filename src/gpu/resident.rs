@@ -102,7 +102,19 @@ pub struct Control {
     /// Neighbour census of a counting pass (`freshet bench`): density evaluations, density
     /// candidates visited and accepted, forces candidates visited and accepted.
     pub census: [u32; 8],
+    /// This step's grid window: its first cell (from the domain's origin), and the sheet's
+    /// cell bounds the sort reduces for it (reset to [`EMPTY_BOUNDS`] after use).
+    pub gx0: i32,
+    pub gy0: i32,
+    pub lo_x: i32,
+    pub lo_y: i32,
+    pub hi_x: i32,
+    pub hi_y: i32,
+    pub spare: [u32; 2],
 }
+
+/// The sheet's cell bounds before any particle is counted (lo, hi): empty.
+pub const EMPTY_BOUNDS: (i32, i32) = (1 << 30, -(1 << 30));
 
 /// Byte offset of [`Control::census`].
 pub const CENSUS_OFFSET: u64 = std::mem::offset_of!(Control, census) as u64;

@@ -8,6 +8,8 @@ use super::GpuContext;
 use crate::error::Result;
 
 pub struct SortPass {
+    bounds: Kernel,
+    grid: Kernel,
     clear: Kernel,
     count: Kernel,
     scan_blocks: Kernel,
@@ -27,6 +29,8 @@ impl SortPass {
             "sort.wgsl",
             include_str!("../../shaders/sort.wgsl"),
             &[
+                ("bounds", 64),
+                ("grid", 1),
                 ("clear", 64),
                 ("count", 64),
                 ("scan_blocks", 256),
@@ -42,8 +46,10 @@ impl SortPass {
             constants,
         )?
         .into_iter();
-        let mut next = || k.next().expect("ten sort kernels");
+        let mut next = || k.next().expect("twelve sort kernels");
         Ok(SortPass {
+            bounds: next(),
+            grid: next(),
             clear: next(),
             count: next(),
             scan_blocks: next(),
@@ -58,19 +64,25 @@ impl SortPass {
     }
 
     /// Records the sort of at most `n` particles; the reorder writes the other buffer set.
+    /// `cells` sizes the per-cell dispatches (the grid is a window over the sheet whose size
+    /// only the device knows this step; the passes stride over whatever it is, so this only
+    /// sets how many threads share the cells).
     pub fn record(
         &self,
         pass: &mut wgpu::ComputePass,
         b: Bind,
         res: &Resident,
         n: u32,
+        cells: u32,
         max_dim: u32,
     ) {
-        let bins = res.sizes.max_cells + 2;
+        let bins = cells.min(res.sizes.max_cells) + 2;
+        self.bounds.dispatch(pass, b, n, max_dim);
+        self.grid.dispatch_groups(pass, b, 1);
         self.clear.dispatch(pass, b, bins, max_dim);
         self.count.dispatch(pass, b, n, max_dim);
         self.scan_blocks
-            .dispatch_groups(pass, b, bins.div_ceil(256));
+            .dispatch_groups(pass, b, bins.div_ceil(256).min(max_dim));
         self.scan_totals.dispatch_groups(pass, b, 1);
         self.add_offsets.dispatch(pass, b, bins, max_dim);
         self.scatter.dispatch(pass, b, n, max_dim);

@@ -332,6 +332,8 @@ impl GpuBackend {
             removed_seen: 0,
             removed_units_seen: 0,
             parity: 0,
+            grid_cells: u32::MAX,
+            grid_seen: (0, 0),
             n_alive: 0,
             n_sheet: 0,
             clock,

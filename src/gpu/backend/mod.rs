@@ -29,8 +29,8 @@ use super::forces::ForcesPass;
 use super::integrate::IntegratePass;
 use super::probe::ProbePass;
 use super::resident::{
-    BatchHeader, Control, Layouts, Resident, StepParams, CENSUS_OFFSET, HIST_BINS, HIST_LO,
-    HIST_PER_OCTAVE, MAX_DIM, N_ITEMS_OFFSET, STAT_QUANTITIES, STORAGE, T_BASE_OFFSET,
+    BatchHeader, Control, Layouts, Resident, StepParams, CENSUS_OFFSET, EMPTY_BOUNDS, HIST_BINS,
+    HIST_LO, HIST_PER_OCTAVE, MAX_DIM, N_ITEMS_OFFSET, STAT_QUANTITIES, STORAGE, T_BASE_OFFSET,
 };
 use super::sort::SortPass;
 use super::stats::StatsPass;
@@ -99,6 +99,11 @@ pub struct GpuBackend {
     removed_units_seen: u64,
     /// Which buffer set holds the current state.
     parity: usize,
+    /// Cells the per-cell sort passes are dispatched for: twice the last grid read back (the
+    /// grid is a window over the sheet; the passes stride over a larger one).
+    grid_cells: u32,
+    /// The last grid read back: cells stored, cells of the domain at that cell size.
+    grid_seen: (u64, u64),
     /// Live particles after the last batch (an upper bound while a batch runs).
     n_alive: u32,
     n_sheet: u32,
@@ -161,6 +166,12 @@ impl GpuBackend {
     pub fn inject_readback_failure(&self, after: u64) {
         self.fail_readbacks_from
             .store(self.readbacks() + after, Ordering::SeqCst);
+    }
+
+    /// The neighbour grid the device used last, as read back after the last batch: cells
+    /// stored (a window over the sheet) and cells of the whole domain at the same cell size.
+    pub fn grid_cells(&self) -> (u64, u64) {
+        self.grid_seen
     }
 
     /// Bytes of GPU memory the resident buffers take, and per particle slot.

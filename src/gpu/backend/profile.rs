@@ -67,7 +67,9 @@ impl GpuBackend {
                     // Twice, so the state returns to its buffer set.
                     for k in [p, 1 - p] {
                         let b = self.res.bind(k);
-                        self.passes.sort.record(pass, b, &self.res, n, MAX_DIM);
+                        self.passes
+                            .sort
+                            .record(pass, b, &self.res, n, self.grid_cells, MAX_DIM);
                     }
                 }),
             ),

@@ -91,6 +91,10 @@ impl GpuBackend {
             accdt_bits: f32::MAX.to_bits(),
             hmax_bits: hmax.to_bits(),
             next_id: self.clock.next_id,
+            lo_x: EMPTY_BOUNDS.0,
+            lo_y: EMPTY_BOUNDS.0,
+            hi_x: EMPTY_BOUNDS.1,
+            hi_y: EMPTY_BOUNDS.1,
             ..Default::default()
         };
         self.ctx
@@ -117,14 +121,20 @@ impl GpuBackend {
                 label: Some("upload"),
                 timestamp_writes: None,
             });
-            self.passes
-                .sort
-                .record(&mut pass, self.res.bind(0), &self.res, n as u32, MAX_DIM);
+            self.passes.sort.record(
+                &mut pass,
+                self.res.bind(0),
+                &self.res,
+                n as u32,
+                u32::MAX,
+                MAX_DIM,
+            );
             self.passes
                 .integrate
                 .record_end(&mut pass, self.res.bind(1), n as u32, MAX_DIM);
         }
         let (c, _) = self.read_control(enc, 0)?;
+        self.grid_cells = grid_cells_after(&c);
         self.parity = 1;
         self.n_alive = c.batch.n_alive;
         self.n_sheet = c.batch.n_sheet;
@@ -262,7 +272,8 @@ impl GpuBackend {
             p.emit.record(pass, this);
         }
         let n = n + queued;
-        p.sort.record(pass, this, &self.res, n, MAX_DIM);
+        p.sort
+            .record(pass, this, &self.res, n, self.grid_cells, MAX_DIM);
         p.density.record(pass, next, n, MAX_DIM);
         p.forces.record(pass, next, n, MAX_DIM);
         p.integrate.record_end(pass, next, n, MAX_DIM);
@@ -328,6 +339,8 @@ impl GpuBackend {
             self.take_emission(&r);
         }
         self.clock.next_id = c.next_id;
+        self.grid_cells = grid_cells_after(&c);
+        self.grid_seen = (c.ncells as u64, domain_cells(&self.params.sim, c.cell));
         self.parity = parity;
         let step0 = self.clock.step;
         let t0 = self.clock.t;
@@ -384,4 +397,16 @@ impl GpuBackend {
         }
         Ok(taken)
     }
+}
+
+/// The cells to dispatch the next batch's per-cell passes for, from the grid the device used
+/// last: twice it (the water spreads), at least 4096 (a few workgroups).
+fn grid_cells_after(c: &Control) -> u32 {
+    c.ncells.saturating_mul(2).max(4096)
+}
+
+/// Cells of the whole domain at grid cell `cell` (what the grid would hold without its window).
+fn domain_cells(prm: &crate::model::params::SimParams, cell: f32) -> u64 {
+    let n = |extent: f32| ((extent / cell).ceil() as u64).max(1);
+    n(prm.width) * n(prm.height)
 }
