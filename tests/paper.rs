@@ -54,7 +54,7 @@ fn fig8_restraint_evens_density_and_pressure_and_calms_the_pit() {
         assert!(on.pit_particles > 0, "{b}: the water reaches the pit");
         assert!(on.ledger_max <= 1e-6 && off.ledger_max <= 1e-6);
     }
-    let w = r.written();
+    let w = r.written().unwrap();
     assert!(w.claims.iter().filter(|c| c.guarantee).all(|c| c.holds));
     assert_eq!(w.csv.lines().count(), 1 + r.rows.len());
 }
@@ -121,7 +121,7 @@ fn table3_times_each_scene_backend_and_rendering() {
         };
         assert_eq!(row.device_frames, expect, "{row:?}");
     }
-    assert!(r.written().claims.iter().all(|c| c.holds));
+    assert!(r.written().unwrap().claims.iter().all(|c| c.holds));
 }
 
 /// The command: files written for what ran, exit 0; scenes missing: exit 2, nothing written.

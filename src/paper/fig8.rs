@@ -188,7 +188,7 @@ fn run_one(
 }
 
 impl Fig8 {
-    pub fn written(&self) -> Written {
+    pub fn written(&self) -> Result<Written> {
         let mut md = format!(
             "# The paper's Fig. 8: the terrain-difference restraint on and off\n\n\
              `scenes/{}`, to its end; means over the output frames (1 s apart) after the first. \
@@ -200,11 +200,6 @@ impl Fig8 {
              max speed (m/s) | restraint (m/s²) | in pit at end | pit ρ/ρ0 (mean of max) | pit ρ/ρ0 (max) | \
              pit level std (m) | ledger | steps | wall s |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
             self.scene, self.pit_radius, self.pit_center[0], self.pit_center[1]
-        );
-        let mut csv = String::from(
-            "backend,restraint,particles,density_spread,pressure_spread,p99_speed,max_speed,\
-             restraint_mean,pit_particles,pit_share,pit_compression_mean,pit_compression_max,\
-             pit_level_std,ledger_max,steps,wall_s\n",
         );
         for r in &self.rows {
             let _ = writeln!(
@@ -220,26 +215,6 @@ impl Fig8 {
                 r.restraint_mean,
                 r.pit_particles,
                 100.0 * r.pit_share,
-                r.pit_compression_mean,
-                r.pit_compression_max,
-                r.pit_level_std,
-                r.ledger_max,
-                r.steps,
-                r.wall_s
-            );
-            let _ = writeln!(
-                csv,
-                "{},{},{},{:e},{:e},{:e},{:e},{:e},{},{:e},{:e},{:e},{:e},{:e},{},{:.3}",
-                r.backend,
-                r.restraint,
-                r.particles,
-                r.density_spread,
-                r.pressure_spread,
-                r.p99_speed,
-                r.max_speed,
-                r.restraint_mean,
-                r.pit_particles,
-                r.pit_share,
                 r.pit_compression_mean,
                 r.pit_compression_max,
                 r.pit_level_std,
@@ -304,11 +279,11 @@ impl Fig8 {
                 on.ledger_max <= 1e-6 && off.ledger_max <= 1e-6,
             ));
         }
-        Written {
+        Ok(Written {
             markdown: md,
-            csv,
+            csv: super::csv_of(&self.rows)?,
             json: serde_json::to_value(self).unwrap_or_default(),
             claims,
-        }
+        })
     }
 }

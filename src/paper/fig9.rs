@@ -220,7 +220,7 @@ fn run_one(scene: &Scene, choice: BackendChoice, guard: bool) -> Result<(Run, Ve
 }
 
 impl Fig9 {
-    pub fn written(&self) -> Written {
+    pub fn written(&self) -> Result<Written> {
         let on_off = |g: bool| if g { "on" } else { "off" };
         let mut md = format!(
             "# The paper's Fig. 9: flow past obstacles of static boundary particles\n\n\
@@ -234,31 +234,12 @@ impl Fig9 {
              |---|---|---|---|---|---|---|---|---|---|---|\n",
             self.scene, self.spacing
         );
-        let mut csv = String::from(
-            "backend,guard,obstacle,entered,inside,closest_m,upstream_peak,lee_peak,north_peak,\
-             south_peak,downstream_end\n",
-        );
         for r in &self.rows {
             let _ = writeln!(
                 md,
                 "| {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
                 r.backend,
                 on_off(r.guard),
-                r.obstacle,
-                r.entered,
-                r.inside,
-                r.closest_m,
-                r.upstream_peak,
-                r.lee_peak,
-                r.north_peak,
-                r.south_peak,
-                r.downstream_end
-            );
-            let _ = writeln!(
-                csv,
-                "{},{},\"{}\",{},{},{:e},{:e},{:e},{:e},{:e},{}",
-                r.backend,
-                r.guard,
                 r.obstacle,
                 r.entered,
                 r.inside,
@@ -345,11 +326,11 @@ impl Fig9 {
                 alone.join("; ")
             );
         }
-        Written {
+        Ok(Written {
             markdown: md,
-            csv,
+            csv: super::csv_of(&self.rows)?,
             json: serde_json::to_value(self).unwrap_or_default(),
             claims,
-        }
+        })
     }
 }

@@ -140,9 +140,9 @@ pub fn cmd_paper(req: &Request) -> Result<()> {
     let mut failed = Vec::new();
     for e in experiments {
         let w = match e {
-            Experiment::Fig8 => fig8::run(req)?.written(),
-            Experiment::Fig9 => fig9::run(req)?.written(),
-            Experiment::Table3 => table3::run(req)?.written(),
+            Experiment::Fig8 => fig8::run(req)?.written()?,
+            Experiment::Fig9 => fig9::run(req)?.written()?,
+            Experiment::Table3 => table3::run(req)?.written()?,
         };
         let mut md = w.markdown.clone();
         md.push_str(
@@ -172,6 +172,17 @@ pub fn cmd_paper(req: &Request) -> Result<()> {
             failed.join("; ")
         )))
     }
+}
+
+/// Rows as CSV: a header of the fields' names, one line per row (the csv crate, through serde).
+fn csv_of<T: Serialize>(rows: &[T]) -> Result<String> {
+    let fail = |e: &dyn std::fmt::Display| Error::run(format!("CSV: {e}"));
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r).map_err(|e| fail(&e))?;
+    }
+    let bytes = w.into_inner().map_err(|e| fail(&e))?;
+    String::from_utf8(bytes).map_err(|e| fail(&e))
 }
 
 /// Mean of the values, NaN for none.

@@ -185,7 +185,7 @@ fn run_one(
 }
 
 impl Table3 {
-    pub fn written(&self) -> Written {
+    pub fn written(&self) -> Result<Written> {
         let mut md = format!(
             "# The paper's Table 3: steps per second, before and after rendering\n\n\
              From each scene's start; rendering: SSFR at {} × {} after every step, read back to \
@@ -194,27 +194,6 @@ impl Table3 {
              steps timed | sim time reached (s) | adapter |\n|---|---|---|---|---|---|---|---|---|---|\n",
             self.width, self.height
         );
-        let mut csv = String::from(
-            "scene,terrain,spacing,particles,backend,rendered,steps,wall_s,steps_per_s,sim_time,device_frames,adapter\n",
-        );
-        for r in &self.rows {
-            let _ = writeln!(
-                csv,
-                "{},{},{},{},{},{},{},{:.3},{:.4},{:.4},{},\"{}\"",
-                r.scene,
-                r.terrain,
-                r.spacing,
-                r.particles,
-                r.backend,
-                r.rendered,
-                r.steps,
-                r.wall_s,
-                r.steps_per_s,
-                r.sim_time,
-                r.device_frames,
-                r.adapter.replace('"', "'")
-            );
-        }
         for r in self.rows.iter().filter(|r| !r.rendered) {
             let with = self.rows.iter().find(|x| {
                 x.rendered && x.scene == r.scene && x.spacing == r.spacing && x.backend == r.backend
@@ -240,11 +219,11 @@ impl Table3 {
             format!("every row timed steps ({} rows)", self.rows.len()),
             self.rows.iter().all(|r| r.steps > 0),
         )];
-        Written {
+        Ok(Written {
             markdown: md,
-            csv,
+            csv: super::csv_of(&self.rows)?,
             json: serde_json::to_value(self).unwrap_or_default(),
             claims,
-        }
+        })
     }
 }
