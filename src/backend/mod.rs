@@ -119,6 +119,11 @@ pub struct DeviceParticles {
     pub count: u32,
 }
 
+/// A backend's kind, "cpu" or "gpu", from its full name ("gpu (llvmpipe …)").
+pub fn short_name(name: &str) -> &str {
+    name.split(' ').next().unwrap_or(name)
+}
+
 pub trait Backend: Send {
     /// e.g. "cpu (rayon, 2 threads)".
     fn name(&self) -> String;

@@ -144,7 +144,7 @@ pub fn run_one(choice: BackendChoice, n: u64, steps: u64) -> Result<BenchRow> {
     let taken = b.steps() - step0;
     let name = b.name();
     let mut row = BenchRow {
-        backend: name.split(' ').next().unwrap_or("").to_string(),
+        backend: crate::backend::short_name(&name).to_string(),
         adapter: name,
         particles,
         steps: taken,

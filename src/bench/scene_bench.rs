@@ -51,7 +51,7 @@ fn run_one(scene: &Scene, choice: BackendChoice, until: f64) -> Result<SceneRow>
     }
     let name = b.name();
     Ok(SceneRow {
-        backend: name.split(' ').next().unwrap_or("").to_string(),
+        backend: crate::backend::short_name(&name).to_string(),
         adapter: name,
         sim_time: until,
         steps: b.steps(),

@@ -10,7 +10,7 @@
 //! - the pit: particles within the pit's radius, and the largest compression ρ/ρ0 among them
 //!   (ρ0_i = m_i/Δx², the density of the initial lattice): a pile-up packs them above 1.
 
-use super::{mean, short, spread, Claim, Request, Written};
+use super::{mean, spread, Claim, Request, Written};
 use crate::backend::make_backend;
 use crate::error::{Error, Result};
 use crate::scene::Scene;
@@ -106,7 +106,7 @@ fn run_one(
     let cell = scene.spacing * scene.spacing;
     let (every, end) = (scene.spec.time.output_every, scene.spec.time.end);
     let mut row = Row {
-        backend: short(&b.name()),
+        backend: crate::backend::short_name(&b.name()).to_string(),
         restraint,
         particles: b.stats()?.active,
         steps: 0,

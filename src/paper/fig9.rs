@@ -10,7 +10,7 @@
 //! - the particles downstream of each obstacle at the end, and the share of the water that left
 //!   through the open east edge.
 
-use super::{short, Claim, Request, Written};
+use super::{Claim, Request, Written};
 use crate::backend::{make_backend, BackendChoice};
 use crate::error::{Error, Result};
 use crate::scene::region::Region;
@@ -138,7 +138,7 @@ pub fn run(req: &Request) -> Result<Fig9> {
 fn run_one(scene: &Scene, choice: BackendChoice, guard: bool) -> Result<(Run, Vec<Row>)> {
     let start = Instant::now();
     let mut b = make_backend(scene, choice)?;
-    let backend = short(&b.name());
+    let backend = crate::backend::short_name(&b.name()).to_string();
     let mut rows: Vec<Row> = scene
         .obstacles
         .iter()

@@ -208,8 +208,3 @@ fn spread(v: &[f64]) -> f64 {
         0.0
     }
 }
-
-/// The backend's short name ("cpu", "gpu") from its full one.
-fn short(name: &str) -> String {
-    name.split(' ').next().unwrap_or(name).to_string()
-}

@@ -12,7 +12,7 @@
 //!
 //! The 60k rows refine the spacing by √(n₁₂ₖ/60k); two warm-up steps (and frames) are not timed.
 
-use super::{short, Claim, Request, Written};
+use super::{Claim, Request, Written};
 use crate::backend::{make_backend, Backend, BackendChoice};
 use crate::error::{Error, Result};
 use crate::render::feed::{renderer_for, submit_state};
@@ -173,7 +173,7 @@ fn run_one(
         terrain: format!("{} × {}", t.nx, t.ny),
         spacing: scene.spacing,
         particles,
-        backend: short(&name),
+        backend: crate::backend::short_name(&name).to_string(),
         adapter: name,
         rendered,
         steps,
