@@ -1,8 +1,8 @@
 // Emission (docs/architecture.md §4 sources), the twin of CpuBackend::emit: each inflow accumulates its
 // hydrograph's volume over the step and, while a particle's worth is pending, appends a particle
-// at a point of its region. The points are drawn on the host, ahead of time, from the CPU
-// backend's sampler and random stream (they do not depend on time); this pass takes them in
-// order. One thread, inflows in scene order, as the CPU does. Runs after the drift, before the
+// at a point of its region, moved downstream by how long ago it became due. The points are
+// drawn on the host, ahead of time, from the shared emitter's pattern (they do not depend on
+// time); this pass takes them in order. One thread, inflows in scene order, as the CPU does. Runs after the drift, before the
 // sort, so new water is sorted, and gets density and forces, in the step that emits it.
 //
 // Per inflow (16 words): 0 pending volume, 1 particle volume, 2 emit depth, 3–4 velocity,
@@ -57,6 +57,24 @@ fn volume(base: u32, t0: f32, t1: f32) -> f32 {
     return v + 0.5 * (qa + discharge(first, rows, t1)) * (t1 - a);
 }
 
+// Q(t) of inflow record `base`, constant or table.
+fn q_at(base: u32, t: f32) -> f32 {
+    let rows = emit[base + 7u];
+    if (rows == 0u) {
+        return ef(base + 5u);
+    }
+    return discharge(emit[base + 6u], rows, t);
+}
+
+// How long ago a particle became due, from the volume left pending after it (twin of
+// state::emission::emitted_age): it is emitted that far downstream.
+fn emitted_age(left: f32, q: f32, dt: f32) -> f32 {
+    if (q > 0.0) {
+        return clamp(left / q, 0.0, dt);
+    }
+    return 0.0;
+}
+
 @compute @workgroup_size(1)
 fn emit_particles() {
     if (ctl.running == 0u) {
@@ -75,8 +93,10 @@ fn emit_particles() {
         let depth = ef(base + 2u);
         let vel = vec2<f32>(ef(base + 3u), ef(base + 4u));
         var emitted = emit[base + 11u];
+        let q1 = q_at(base, t1);
         while (pending >= vp && taken < written && ctl.n_prev < prm.capacity) {
-            let p = row(first + 2u * (taken % ring));
+            pending -= vp;
+            let p = row(first + 2u * (taken % ring)) + vel * emitted_age(pending, q1, ctl.dt);
             taken += 1u;
             let slot = ctl.n_prev;
             ctl.n_prev = slot + 1u;
@@ -86,7 +106,6 @@ fn emit_particles() {
             ax[slot] = vec4<f32>(0.0, 0.0, 0.0, prm.spacing2);
             ids[slot] = ctl.next_id;
             ctl.next_id += 1u;
-            pending -= vp;
             emitted += 1u;
         }
         emit[base] = bitcast<u32>(pending);

@@ -272,3 +272,49 @@ emit_depth = 0.1
     );
     assert!(st.ledger_error <= 1e-6);
 }
+
+#[test]
+fn a_supercritical_jet_leaves_its_inflow_as_a_lattice() {
+    for on in backends() {
+        jet_on(on);
+    }
+}
+
+/// A Froude 5 jet (4.95 m/s, 0.1 m deep) on open, flat ground: nothing in its way, so no
+/// particle may go much faster than it was emitted. Points drawn at random in the inflow's
+/// region put particles a fraction of Δx apart, and shot some out at 19.9 m/s within 0.2 s.
+fn jet_on(on: BackendChoice) {
+    let text = r#"
+[terrain]
+kind = "flat"
+size = [12.0, 4.0]
+cell = 0.05
+[particles]
+spacing = 0.1
+[boundary]
+west = "open"
+east = "open"
+[time]
+end = 1.0
+output_every = 0.1
+[[inflow]]
+region = { rect = [0.2, 1.6, 0.6, 2.4] }
+discharge = 0.4
+emit_depth = 0.1
+velocity = [4.95, 0.0]
+"#;
+    let s =
+        freshet::scene::Scene::from_text(text, "jet.toml", "jet", std::path::Path::new("."), &[])
+            .unwrap();
+    let mut b = backend(&s, on);
+    let mut fastest: f64 = 0.0;
+    for k in 1..=10 {
+        b.advance_to(0.1 * k as f64).unwrap();
+        fastest = fastest.max(b.stats().unwrap().max_speed);
+    }
+    let st = b.stats().unwrap();
+    eprintln!("{on:?}: fastest {fastest:.3} m/s, {} particles", st.emitted);
+    assert!(fastest <= 1.25 * 4.95, "a particle reached {fastest} m/s");
+    assert!((st.volume_in - 0.4).abs() <= 0.001 + 1e-9);
+    assert!(st.ledger_error <= 1e-6 && st.nan_count == 0);
+}

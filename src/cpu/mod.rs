@@ -19,6 +19,7 @@ use crate::scene::obstacles::boundary_particles;
 use crate::scene::region::Region;
 use crate::scene::terrain::Heightfield;
 use crate::scene::{GridSpec, Scene};
+use crate::state::emission::emitted_age;
 use crate::state::{codec, Clock, Emitter, Particles, SolverState};
 use glam::DVec2;
 use grid::NeighbourGrid;
@@ -126,6 +127,7 @@ impl CpuBackend {
             emitter: Emitter::new(
                 &scene.inflows,
                 scene.seed,
+                scene.spacing,
                 &scene.obstacles,
                 terrain.clone(),
                 glam::DVec2::new(prm.width as f64, prm.height as f64),
@@ -471,12 +473,14 @@ impl CpuBackend {
             let inflow = &self.emitter.inflows[f];
             let (vel, depth) = (inflow.velocity, inflow.emit_depth);
             self.emitter.pending[f] += inflow.hydrograph.volume(t0, t0 + dt);
+            let q1 = inflow.hydrograph.discharge(t0 + dt);
             let vp = self.emitter.particle_volume(f, self.spacing);
             while self.emitter.pending[f] >= vp {
                 let Some(p) = self.emitter.next_point(f) else {
                     break;
                 };
                 self.emitter.pending[f] -= vp;
+                let p = p + vel * emitted_age(self.emitter.pending[f], q1, dt);
                 self.clock.vol_in += vp;
                 self.clock.emitted += 1;
                 let area = self.spacing * self.spacing;

@@ -5,7 +5,7 @@
 use super::{Clock, Particles, SolverState};
 use glam::DVec2;
 
-pub const MAGIC: &[u8; 12] = b"FRESHETSTA04";
+pub const MAGIC: &[u8; 12] = b"FRESHETSTA05";
 
 pub fn encode(s: &SolverState) -> Vec<u8> {
     let mut w = Writer(MAGIC.to_vec());
@@ -21,10 +21,11 @@ pub fn encode(s: &SolverState) -> Vec<u8> {
     ] {
         w.f64(v);
     }
-    for v in [c.step, c.next_id as u64, s.rng, c.emitted, c.removed] {
+    for v in [c.step, c.next_id as u64, c.emitted, c.removed] {
         w.u64(v);
     }
     w.f64s(&s.pending);
+    w.u64s(&s.drawn);
     w.u64(s.queued.len() as u64);
     for q in &s.queued {
         w.vec2s(q);
@@ -59,12 +60,12 @@ pub fn decode(bytes: &[u8], inflows: usize) -> Result<SolverState, String> {
     let [t, dt_last, cfl_last, vol_initial, vol_in, vol_out, cell] = f;
     let step = r.u64()?;
     let next_id = u32::try_from(r.u64()?).map_err(|_| "particle id counter out of range")?;
-    let rng = r.u64()?;
     let emitted = r.u64()?;
     let removed = r.u64()?;
     let pending = r.f64s()?;
+    let drawn = r.u64s()?;
     let nq = r.u64()?;
-    if pending.len() != inflows || nq != inflows as u64 {
+    if pending.len() != inflows || drawn.len() != inflows || nq != inflows as u64 {
         return Err(format!(
             "checkpoint has {} inflows, the scene {inflows}",
             pending.len()
@@ -106,7 +107,7 @@ pub fn decode(bytes: &[u8], inflows: usize) -> Result<SolverState, String> {
             next_id,
         },
         cell,
-        rng,
+        drawn,
         pending,
         queued,
         particles,
@@ -126,6 +127,12 @@ impl Writer {
         self.u64(v.len() as u64);
         for x in v {
             self.f64(*x);
+        }
+    }
+    fn u64s(&mut self, v: &[u64]) {
+        self.u64(v.len() as u64);
+        for x in v {
+            self.u64(*x);
         }
     }
     fn vec2s(&mut self, v: &[DVec2]) {
@@ -189,6 +196,10 @@ impl<'a> Reader<'a> {
         let n = self.len(8)?;
         (0..n).map(|_| self.f64()).collect()
     }
+    fn u64s(&mut self) -> Result<Vec<u64>, String> {
+        let n = self.len(8)?;
+        (0..n).map(|_| self.u64()).collect()
+    }
     fn vec2s(&mut self) -> Result<Vec<DVec2>, String> {
         let n = self.len(16)?;
         (0..n)
@@ -247,7 +258,7 @@ mod tests {
                 ..Default::default()
             },
             cell: 0.2,
-            rng: 42,
+            drawn: vec![42],
             pending: vec![0.5],
             queued: vec![vec![DVec2::new(1.0, 2.0)]],
             particles: p,
@@ -267,7 +278,7 @@ mod tests {
         }
         // A count of 2⁶⁴ − 1 items is refused, not allocated.
         let mut huge = b.clone();
-        let at = MAGIC.len() + 7 * 8 + 5 * 8;
+        let at = MAGIC.len() + 7 * 8 + 4 * 8;
         huge[at..at + 8].copy_from_slice(&u64::MAX.to_le_bytes());
         assert!(decode(&huge, 1).is_err());
     }

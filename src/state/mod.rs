@@ -1,5 +1,5 @@
 //! The solver state both backends share, independent of either: the particles, the clock and
-//! ledger, the emission state (random stream, pending volumes, points drawn ahead), and the
+//! ledger, the emission state (pattern positions, pending volumes, points drawn ahead), and the
 //! checkpoint codec that writes them. The CPU backend steps this state in f64; the GPU backend
 //! uploads it, steps its own f32 copy and downloads it again for checkpoints, so a checkpoint
 //! of either resumes on either.
@@ -115,7 +115,7 @@ impl SolverState {
         SolverState {
             clock,
             cell,
-            rng: emitter.rng,
+            drawn: emitter.drawn.clone(),
             pending: emitter.pending.clone(),
             queued: emitter
                 .queued
@@ -127,9 +127,9 @@ impl SolverState {
     }
 
     /// Gives the emission state back to `emitter` (the points drawn ahead come first, then
-    /// the random stream continues after them) and returns the rest.
+    /// the pattern continues after them) and returns the rest.
     pub fn release(self, emitter: &mut Emitter) -> (Clock, f64, Particles) {
-        emitter.rng = self.rng;
+        emitter.drawn = self.drawn;
         emitter.pending = self.pending;
         emitter.queued = self.queued.into_iter().map(Into::into).collect();
         (self.clock, self.cell, self.particles)
@@ -143,8 +143,8 @@ pub struct SolverState {
     /// Cell size of the neighbour grid the state was last sorted on (a resumed CPU run
     /// rebuilds the same grid).
     pub cell: f64,
-    /// The random stream, pending volumes and points drawn ahead, per inflow.
-    pub rng: u64,
+    /// Per inflow: pattern positions used, pending volume and points drawn ahead.
+    pub drawn: Vec<u64>,
     pub pending: Vec<f64>,
     pub queued: Vec<Vec<DVec2>>,
     pub particles: Particles,
