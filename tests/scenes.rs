@@ -245,14 +245,7 @@ region = { circle = [2.0, 2.0, 1.0] }
 discharge = 0.5
 emit_depth = 0.1
 "#;
-    let s = freshet::scene::Scene::from_text(
-        text,
-        "inflow.toml",
-        "inflow",
-        std::path::Path::new("."),
-        &[],
-    )
-    .unwrap();
+    let s = inline_scene(text, "inflow");
     let mut b = backend(&s, on);
     b.advance_to(20.0).unwrap();
     let st = b.stats().unwrap();
@@ -303,9 +296,7 @@ discharge = 0.4
 emit_depth = 0.1
 velocity = [4.95, 0.0]
 "#;
-    let s =
-        freshet::scene::Scene::from_text(text, "jet.toml", "jet", std::path::Path::new("."), &[])
-            .unwrap();
+    let s = inline_scene(text, "jet");
     let mut b = backend(&s, on);
     let mut fastest: f64 = 0.0;
     for k in 1..=10 {
@@ -317,4 +308,10 @@ velocity = [4.95, 0.0]
     assert!(fastest <= 1.25 * 4.95, "a particle reached {fastest} m/s");
     assert!((st.volume_in - 0.4).abs() <= 0.001 + 1e-9);
     assert!(st.ledger_error <= 1e-6 && st.nan_count == 0);
+}
+
+/// A scene written out in the test, named `name`.
+fn inline_scene(text: &str, name: &str) -> freshet::scene::Scene {
+    let file = format!("{name}.toml");
+    freshet::scene::Scene::from_text(text, &file, name, std::path::Path::new("."), &[]).unwrap()
 }
