@@ -609,3 +609,55 @@ fn malformed_inputs_of_every_kind_are_refused() {
         assert_refused(c);
     }
 }
+
+/// Leaving naga's runtime checks out on Vulkan (`FRESHET_SHADER_CHECKS`, `gpu::resident`)
+/// changes the speed, not the results: the same GPU run (obstacles, so boundary particles and
+/// the guard; closed edges, so mirror images) writes the same statistics and depth fields.
+#[test]
+fn shader_runtime_checks_do_not_change_a_gpu_run() {
+    if freshet::gpu::GpuContext::new().unwrap().is_none() {
+        assert!(std::env::var_os("CI").is_none(), "CI needs an adapter");
+        eprintln!("skipping: no GPU adapter");
+        return;
+    }
+    let scene = common::scenes_dir().join("obstacles.toml");
+    let dir = tempfile::tempdir().unwrap();
+    let run = |checks: &str| {
+        let out = dir.path().join(format!("checks{checks}"));
+        let o = Command::new(env!("CARGO_BIN_EXE_freshet"))
+            .args([
+                "run",
+                scene.to_str().unwrap(),
+                "--backend",
+                "gpu",
+                "--headless",
+            ])
+            .args(["--until", "2", "--out", out.to_str().unwrap()])
+            .env("FRESHET_SHADER_CHECKS", checks)
+            .output()
+            .expect("run freshet");
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let run_dir = common::only_run_dir(&out);
+        let stats: Vec<serde_json::Value> = std::fs::read_to_string(run_dir.join("stats.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+                let m = v.as_object_mut().unwrap();
+                m.remove("wall_s");
+                m.remove("steps_per_s");
+                v
+            })
+            .collect();
+        (stats, std::fs::read(run_dir.join("depth.bin")).unwrap())
+    };
+    let (checked, unchecked) = (run("1"), run("0"));
+    assert!(checked.0.len() > 2, "frames were written");
+    assert_eq!(checked.0, unchecked.0, "stats.jsonl differs");
+    assert!(checked.1 == unchecked.1, "depth.bin differs");
+}

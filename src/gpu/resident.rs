@@ -621,6 +621,16 @@ impl Kernel {
     }
 }
 
+/// The runtime checks to compile the solver's shaders with, where they may be left out: on
+/// Vulkan, whose robustBufferAccess every device has and wgpu enables, so out-of-range buffer
+/// accesses are the driver's to contain. naga's own checks (clamped indices, a counter in every
+/// loop, guarded integer division) cost 10–18 % of the density and forces passes on lavapipe.
+/// `FRESHET_SHADER_CHECKS=1` keeps them (for debugging a shader); other backends always do.
+fn runtime_checks(ctx: &GpuContext) -> Option<wgpu::ShaderRuntimeChecks> {
+    let keep = std::env::var_os("FRESHET_SHADER_CHECKS").is_some_and(|v| v != "0");
+    (ctx.info.backend == wgpu::Backend::Vulkan && !keep).then(wgpu::ShaderRuntimeChecks::unchecked)
+}
+
 /// Compiles one pass file (with the shared header) and its entry points.
 pub fn kernels(
     ctx: &GpuContext,
@@ -633,12 +643,19 @@ pub fn kernels(
     let src = assemble(wgsl);
     let plan = super::bindings::plan();
     ctx.checked(file, || {
-        let module = ctx
-            .device
-            .create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(file),
-                source: wgpu::ShaderSource::Wgsl(src.as_str().into()),
-            });
+        let desc = wgpu::ShaderModuleDescriptor {
+            label: Some(file),
+            source: wgpu::ShaderSource::Wgsl(src.as_str().into()),
+        };
+        let module = match runtime_checks(ctx) {
+            Some(checks) => unsafe {
+                // SAFETY: naga still validates the module. Without its runtime checks, buffer
+                // accesses stay in bounds by the device's robust buffer access (above), and
+                // every loop of these shaders is bounded by a particle, cell or vertex count.
+                ctx.device.create_shader_module_trusted(desc, checks)
+            },
+            None => ctx.device.create_shader_module(desc),
+        };
         entries
             .iter()
             .map(|&(entry, width)| {
