@@ -643,18 +643,10 @@ fn shader_runtime_checks_do_not_change_a_gpu_run() {
             String::from_utf8_lossy(&o.stderr)
         );
         let run_dir = common::only_run_dir(&out);
-        let stats: Vec<serde_json::Value> = std::fs::read_to_string(run_dir.join("stats.jsonl"))
-            .unwrap()
-            .lines()
-            .map(|l| {
-                let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-                let m = v.as_object_mut().unwrap();
-                m.remove("wall_s");
-                m.remove("steps_per_s");
-                v
-            })
-            .collect();
-        (stats, std::fs::read(run_dir.join("depth.bin")).unwrap())
+        (
+            common::stats_without_wall(&run_dir),
+            std::fs::read(run_dir.join("depth.bin")).unwrap(),
+        )
     };
     let (checked, unchecked) = (run("1"), run("0"));
     assert!(checked.0.len() > 2, "frames were written");

@@ -79,20 +79,6 @@ fn final_state(run: &Path) -> Vec<u8> {
     checkpoint::read(&newest).unwrap().state
 }
 
-/// stats.jsonl without the wall-clock fields.
-fn stats_without_wall(run: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(run.join("stats.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            v.as_object_mut().unwrap().remove("wall_s");
-            v.as_object_mut().unwrap().remove("steps_per_s");
-            v
-        })
-        .collect()
-}
-
 #[test]
 fn sigkill_then_resume_is_bit_identical() {
     sigkill_then_resume_on("cpu", &LONG, "fields/depth_30.asc");
@@ -193,7 +179,10 @@ fn sigkill_then_resume_on(backend: &str, scene: &[&str], field: &str) {
             "{f} differs"
         );
     }
-    let (sa, sb) = (stats_without_wall(&run_a), stats_without_wall(&run_b));
+    let (sa, sb) = (
+        common::stats_without_wall(&run_a),
+        common::stats_without_wall(&run_b),
+    );
     assert_eq!(sa.len(), sb.len(), "{backend}: frame counts");
     for (k, (x, y)) in sa.iter().zip(&sb).enumerate() {
         assert_eq!(x, y, "{backend}: frame {k} differs");

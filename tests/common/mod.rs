@@ -137,3 +137,17 @@ pub fn validate_wgsl(name: &str, src: &str) {
     .validate(&module)
     .unwrap_or_else(|e| panic!("{name}: {e:?}"));
 }
+
+/// stats.jsonl without the wall-clock fields.
+pub fn stats_without_wall(run: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(run.join("stats.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut().unwrap().remove("wall_s");
+            v.as_object_mut().unwrap().remove("steps_per_s");
+            v
+        })
+        .collect()
+}
