@@ -187,6 +187,29 @@ struct Control {
 @group(0) @binding(22) var<storage, read_write> hist: array<atomic<u32>>;
 // Inflows, 16 words each (emit.wgsl), then hydrograph rows (t, Q) and queued points (x, y).
 @group(0) @binding(23) var<storage, read_write> emit: array<u32>;
+// The neighbour views: the sorted sheet as textures, for the density and forces passes' neighbour
+// loops. A texel fetch at a per-invocation index is a vector gather on lavapipe, where a
+// storage-buffer load at one is a loop over the lanes (4× the cost per candidate), and it goes
+// through the texture cache on a GPU. The sort's reorder writes (x, y, m, -) for density;
+// forces_views, after density, writes (x, y, m, h) and (vx, vy, ρ, η or Ω) for the pair loop.
+// Slot s is texel (s % NB_WIDTH, s / NB_WIDTH).
+@group(0) @binding(24) var nb_pos: texture_2d<f32>;
+@group(0) @binding(25) var nb_pm: texture_2d<f32>;
+@group(0) @binding(26) var nb_vr: texture_2d<f32>;
+@group(0) @binding(27) var nb_pos_out: texture_storage_2d<rgba32float, write>;
+@group(0) @binding(28) var nb_pm_out: texture_storage_2d<rgba32float, write>;
+@group(0) @binding(29) var nb_vr_out: texture_storage_2d<rgba32float, write>;
+// The cell view: per grid bin, (first slot, largest h's bits, -, -); the scan's add_offsets writes
+// (start, 0) for every bin, forces_views (start, largest h) for the sheet's cells after density.
+// It holds exactly what cell_start and the cell words hold, as a texture (same layout as above).
+@group(0) @binding(30) var cell_view: texture_2d<u32>;
+@group(0) @binding(31) var cell_view_out: texture_storage_2d<rgba32uint, write>;
+const NB_WIDTH: u32 = 2048u;
+
+fn nb_texel(s: u32) -> vec2<u32> {
+    return vec2<u32>(s % NB_WIDTH, s / NB_WIDTH);
+}
+
 // Probe points (x, y) → (depth, speed).
 @group(1) @binding(0) var<storage, read_write> probe: array<vec4<f32>>;
 
@@ -384,26 +407,44 @@ fn n_images() -> u32 {
 // search radius, which bounds every h (smaller cells, fewer candidates to reject).
 const REACH: i32 = 2;
 
+// This step's grid (Control's cell, nx, ny, gx0, gy0) as the functions below read it: a private
+// copy, which every entry point that uses them fills with load_grid() first. lavapipe compiles
+// each storage-buffer load, even at an address every lane shares, as a loop over the lanes, and
+// a neighbour search reads the grid about ten times per row.
+struct Grid {
+    cell: f32,
+    nx: u32,
+    ny: u32,
+    gx0: i32,
+    gy0: i32,
+}
+
+var<private> sgrid: Grid;
+
+fn load_grid() {
+    sgrid = Grid(ctl.cell, ctl.nx, ctl.ny, ctl.gx0, ctl.gy0);
+}
+
 fn radius() -> f32 {
-    return ctl.cell * f32(REACH);
+    return sgrid.cell * f32(REACH);
 }
 
 // The grid cell index of a sheet particle's position, as the sort bins it.
 fn cell_index(p: vec2<f32>) -> u32 {
     let c = cell_of(p);
-    let i = u32(clamp(c.x, 0, i32(ctl.nx) - 1));
-    let j = u32(clamp(c.y, 0, i32(ctl.ny) - 1));
-    return j * ctl.nx + i;
+    let i = u32(clamp(c.x, 0, i32(sgrid.nx) - 1));
+    let j = u32(clamp(c.y, 0, i32(sgrid.ny) - 1));
+    return j * sgrid.nx + i;
 }
 
 // The domain's cell of a point, counted from its origin.
 fn domain_cell(p: vec2<f32>) -> vec2<i32> {
-    return vec2<i32>(floor(p / ctl.cell));
+    return vec2<i32>(floor(p / sgrid.cell));
 }
 
 // Grid cell of a point within this step's window (unclamped; neighbour loops clip to it).
 fn cell_of(p: vec2<f32>) -> vec2<i32> {
-    return domain_cell(p) - vec2<i32>(ctl.gx0, ctl.gy0);
+    return domain_cell(p) - vec2<i32>(sgrid.gx0, sgrid.gy0);
 }
 
 // The neighbour search around a point visits ROWS grid rows around each of its images.
@@ -450,17 +491,17 @@ fn search_row_within(x: vec2<f32>, k: u32, reach: f32) -> Row {
     let q = im.xy * x + im.zw;
     let c = cell_of(q);
     let cy = c.y + i32(k % ROWS) - REACH;
-    let cell = ctl.cell;
+    let cell = sgrid.cell;
     // Distance from q to the row's band of y (its place in the domain), then the half-width
     // of the disc there.
-    let ay = cy + ctl.gy0;
+    let ay = cy + sgrid.gy0;
     let gap = max(max(f32(ay) * cell - q.y, q.y - f32(ay + 1) * cell), 0.0);
     if (gap >= rr) {
         return Row(q, im.xy, im.zw, vec2<u32>(0u), e);
     }
     let w = sqrt(rr * rr - gap * gap) * (1.0 + 1e-5) + slack;
-    let a = max(i32(floor((q.x - w) / cell)) - ctl.gx0, c.x - REACH);
-    let b = min(i32(floor((q.x + w) / cell)) - ctl.gx0, c.x + REACH);
+    let a = max(i32(floor((q.x - w) / cell)) - sgrid.gx0, c.x - REACH);
+    let b = min(i32(floor((q.x + w) / cell)) - sgrid.gx0, c.x + REACH);
     return Row(q, im.xy, im.zw, cols_span(a, b, cy), e);
 }
 
@@ -485,16 +526,17 @@ fn gather_mass(x: vec2<f32>) -> vec2<f32> {
 // The slots of grid row `cy` between columns a and b (inclusive), as [start, end); empty
 // outside the grid.
 fn cols_span(a0: i32, b0: i32, cy: i32) -> vec2<u32> {
-    if (cy < 0 || cy >= i32(ctl.ny)) {
+    if (cy < 0 || cy >= i32(sgrid.ny)) {
         return vec2<u32>(0u, 0u);
     }
     let a = max(a0, 0);
-    let b = min(b0, i32(ctl.nx) - 1);
+    let b = min(b0, i32(sgrid.nx) - 1);
     if (a > b) {
         return vec2<u32>(0u, 0u);
     }
-    let row = u32(cy) * ctl.nx;
-    return vec2<u32>(cell_start[row + u32(a)], cell_start[row + u32(b) + 1u]);
+    let row = u32(cy) * sgrid.nx;
+    let first = textureLoad(cell_view, nb_texel(row + u32(a)), 0).x;
+    return vec2<u32>(first, textureLoad(cell_view, nb_texel(row + u32(b) + 1u), 0).x);
 }
 
 // The same for the static boundary-particle grid.

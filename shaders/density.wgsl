@@ -2,6 +2,7 @@
 // src/cpu/density.rs: ρ_i = Σ_j m_j W(x_ij, h_i) over the sheet and its mirror images, with
 // boundary particles as in the CPU backend (ρ = Σ m W / (1 − Σ V W) for swe, + ρ0 Σ V W for gas);
 // h fixed, from eq 10, or solved with ρ by Newton's method. Falling water is skipped here.
+// Neighbours are read from the sort's neighbour view nb_pos (common.wgsl).
 
 // The census of one particle's solve (COUNT only): evaluations of ρ(h), candidates.
 var<private> evaluations: u32;
@@ -18,9 +19,10 @@ fn sums(x: vec2<f32>, h: f32) -> vec4<f32> {
             visited += row.span.y - row.span.x;
         }
         for (var j = row.span.x; j < row.span.y; j++) {
-            let r = distance(row.q, pv[j].xy);
+            let c = textureLoad(nb_pos, nb_texel(j), 0);
+            let r = distance(row.q, c.xy);
             if (r < h) {
-                s += vec4<f32>(mr[j].x * w_dwdh(r, sup), 0.0, 0.0);
+                s += vec4<f32>(c.z * w_dwdh(r, sup), 0.0, 0.0);
                 if (COUNT) {
                     accepted += 1u;
                 }
@@ -86,6 +88,7 @@ fn density(
     }
     workgroupBarrier();
     let i = linear(gid, nwg);
+    load_grid();
     if (ctl.running != 0u && i < ctl.n_sheet) {
         let h = bitcast<u32>(solve(i));
         atomicMax(&group_hmax, h);

@@ -12,6 +12,31 @@ fn wave_speed(rho: f32) -> f32 {
     return sqrt(prm.gravity * max(rho / prm.water_density, 0.0));
 }
 
+// The pair loop's neighbour views of the sheet after the density pass, and the largest h of each
+// of its cells in the cell view (common.wgsl):
+// (x, y, m, h) and (vx, vy, ρ, w), w what the pair term needs of a neighbour: η (the bed under it
+// plus its depth, which the loop would otherwise sample from the terrain per pair) for the
+// balanced bed, Ω otherwise.
+@compute @workgroup_size(64)
+fn forces_views(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear(gid, nwg);
+    if (ctl.running == 0u || i >= ctl.n_sheet) {
+        return;
+    }
+    load_grid();
+    let p = pv[i];
+    let m = mr[i];
+    textureStore(nb_pm_out, nb_texel(i), vec4<f32>(p.xy, m.x, m.z));
+    // Its cell's largest h, now final; every particle of the cell writes the same texel.
+    let c = cell_index(p.xy);
+    textureStore(cell_view_out, nb_texel(c), vec4<u32>(cell_start[c], atomicLoad(&cells[c]), 0u, 0u));
+    var w = m.w;
+    if (PRESSURE == 0u && BED == 1u) {
+        w = height_at(p.xy) + m.y / prm.water_density;
+    }
+    textureStore(nb_vr_out, nb_texel(i), vec4<f32>(p.zw, m.y, w));
+}
+
 // The census of one particle's pair loop (COUNT only).
 var<private> visited: u32;
 var<private> accepted: u32;
@@ -19,6 +44,7 @@ var<private> accepted: u32;
 @compute @workgroup_size(64)
 fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = linear(gid, nwg);
+    load_grid();
     if (ctl.running == 0u || i >= ctl.n_alive) {
         return;
     }
@@ -56,33 +82,34 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
             if (row.image == 0u && j == i) {
                 continue;
             }
-            let pj = pv[j].xy;
+            // The views of j (forces_views): (x, y, m, h), then (vx, vy, ρ, η or Ω).
+            let pm = textureLoad(nb_pm, nb_texel(j), 0);
+            let pj = pm.xy;
             let x = row.q - pj;
             let r = length(x);
-            let mrj = mr[j];
-            let hj = mrj.z;
+            let hj = pm.w;
             if (r >= max(hi, hj) || r <= 0.0) {
                 continue;
             }
             if (COUNT) {
                 accepted += 1u;
             }
-            let mj = mrj.x;
-            let rj = mrj.y;
-            let oj = mrj.w;
+            let vr = textureLoad(nb_vr, nb_texel(j), 0);
+            let mj = pm.z;
+            let rj = vr.z;
             let gi = grad_factor(r, hi) * x;
             let gj = grad_factor(r, hj) * x;
             if (PRESSURE == 1u) {
                 b -= mj * (gas_p(ri) + gas_p(rj)) / (2.0 * rj * ri) * gi;
             } else if (BED == 1u) {
-                // A mirror image carries its source's bed (the CPU's ghost particle).
-                let eta_j = height_at(pj) + rj / rw;
-                b -= g * (mj / rj) * (eta_j - eta_i) * gi;
+                // A mirror image carries its source's bed (the CPU's ghost particle): η_j is
+                // forces_views', at j's own position.
+                b -= g * (mj / rj) * (vr.w - eta_i) * gi;
             } else {
-                b -= g / (2.0 * rw) * mj * (gi / oi + gj / oj);
+                b -= g / (2.0 * rw) * mj * (gi / oi + gj / vr.w);
             }
             if (VISCOSITY != 0u) {
-                let vij = vq - pv[j].zw;
+                let vij = vq - vr.xy;
                 let vx = dot(vij, x);
                 if (VISCOSITY == 1u) {
                     b -= prm.mu / ri * mj / rj * vij * visc_laplacian(r, hi);
@@ -120,8 +147,8 @@ fn pair_row(x: vec2<f32>, hi: f32, k: u32, reach: f32) -> Row {
     let c = cell_of(row.q);
     let cy = c.y + i32(k % ROWS) - REACH;
     var hmax = hi;
-    for (var cx = max(c.x - REACH, 0); cx <= min(c.x + REACH, i32(ctl.nx) - 1); cx++) {
-        hmax = max(hmax, bitcast<f32>(atomicLoad(&cells[u32(cy) * ctl.nx + u32(cx)])));
+    for (var cx = max(c.x - REACH, 0); cx <= min(c.x + REACH, i32(sgrid.nx) - 1); cx++) {
+        hmax = max(hmax, bitcast<f32>(textureLoad(cell_view, nb_texel(u32(cy) * sgrid.nx + u32(cx)), 0).y));
     }
     return search_row_within(x, k, min(hmax, reach));
 }

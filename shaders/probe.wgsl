@@ -5,6 +5,7 @@
 @compute @workgroup_size(64)
 fn probe_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let point = linear(gid, nwg);
+    load_grid();
     if (point >= prm.n_items) {
         return;
     }

@@ -38,6 +38,7 @@ fn stride(nwg: vec3<u32>) -> u32 {
 @compute @workgroup_size(64)
 fn bounds(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = linear(gid, nwg);
+    load_grid();
     if (ctl.running == 0u || i >= ctl.n_prev) {
         return;
     }
@@ -97,6 +98,7 @@ fn clear(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
 @compute @workgroup_size(64)
 fn count(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = linear(gid, nwg);
+    load_grid();
     if (ctl.running != 0u && i < ctl.n_prev) {
         atomicAdd(&cells[key_of(i)], 1u);
     }
@@ -172,8 +174,11 @@ fn add_offsets(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
     for (var c = linear(gid, nwg); c < bins(); c += stride(nwg)) {
         let s = cell_start[c] + block_sums[c / BLOCK];
         cell_start[c] = s;
+        textureStore(cell_view_out, nb_texel(c), vec4<u32>(s, 0u, 0u, 0u));
         if (c == bins() - 1u) {
-            cell_start[bins()] = s + atomicLoad(&cells[c]);
+            let end = s + atomicLoad(&cells[c]);
+            cell_start[bins()] = end;
+            textureStore(cell_view_out, nb_texel(bins()), vec4<u32>(end, 0u, 0u, 0u));
         }
     }
 }
@@ -181,6 +186,7 @@ fn add_offsets(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
 @compute @workgroup_size(64)
 fn scatter(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = linear(gid, nwg);
+    load_grid();
     if (ctl.running != 0u && i < ctl.n_prev) {
         let k = key_of(i);
         let slot = atomicAdd(&cells[prm.max_cells + 2u + k], 1u);
@@ -226,7 +232,8 @@ fn gathered(s: u32) -> u32 {
     return s;
 }
 
-// Positions and velocities, mass/density/h/Ω, previous positions.
+// Positions and velocities, mass/density/h/Ω, previous positions; the density pass's
+// neighbour view (common.wgsl).
 @compute @workgroup_size(64)
 fn reorder_motion(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let s = linear(gid, nwg);
@@ -234,9 +241,13 @@ fn reorder_motion(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_wo
         return;
     }
     let i = gathered(s);
-    pv2[s] = pv[i];
-    mr2[s] = mr[i];
+    let p = pv[i];
+    let m = mr[i];
+    pv2[s] = p;
+    mr2[s] = m;
     pz2[s] = pz[i];
+    // The density pass's neighbour view of the sorted set.
+    textureStore(nb_pos_out, nb_texel(s), vec4<f32>(p.xy, m.x, 0.0));
 }
 
 // Accelerations (with the rest area) and ids.

@@ -74,6 +74,7 @@ fn stats_partial(
     @builtin(workgroup_id) wid: vec3<u32>,
 ) {
     let i = linear(gid, nwg);
+    load_grid();
     let t = lid.x;
     for (var q = 0u; q < NQ; q++) {
         red[t][q] = identity(q);

@@ -383,6 +383,19 @@ fn scenes_too_large_for_the_adapter_are_refused_with_the_number() {
     assert!(e.contains("320000000 bytes"), "{e}");
     assert!(e.contains("134217728"), "{e}");
     assert!(e.contains("at most 8388608 particles"), "{e}");
+    // The neighbour views hold 2048 slots per texture row: the downlevel 2048 rows hold 4 Mi.
+    let short_rows = wgpu::Limits {
+        max_texture_dimension_2d: 2048,
+        ..limits
+    };
+    assert!(sizes(4_194_304).check(&short_rows).is_ok());
+    let e = sizes(5_000_000).check(&short_rows).unwrap_err().to_string();
+    assert!(
+        e.contains("neighbour views need 2442 rows")
+            && e.contains("allows 2048 (max_texture_dimension_2d)")
+            && e.contains("at most 4194304 particles"),
+        "{e}"
+    );
 }
 
 fn assert_same_particles(

@@ -6,10 +6,10 @@
 //!   (writes back are not counted separately, so this is a lower bound); grid and table buffers
 //!   are left out (they scale with cells, not particles). This is the traffic of a pass whose
 //!   neighbour reads all hit the cache.
-//! - **gathered**: the neighbour reads the census counts (density: 8 bytes of position per
-//!   candidate visited and 4 of mass per accepted, for each evaluation of ρ(h); forces: 8 of
-//!   position and 16 of mass/density/h/Ω per candidate, 8 of velocity per accepted). This is
-//!   the extra traffic if none of them hit the cache.
+//! - **gathered**: the neighbour reads the census counts, one 16-byte texel of a neighbour view
+//!   per fetch (density: (x, y, m) per candidate visited, for each evaluation of ρ(h); forces:
+//!   (x, y, m, h) per candidate, (vx, vy, ρ, Ω) per accepted). This is the extra traffic if none
+//!   of them hit the cache.
 
 use crate::gpu::bindings;
 use crate::gpu::resident::per_particle_bytes;
@@ -59,7 +59,11 @@ const GROUPS: [(&str, &str, &[&str]); 4] = [
         ],
     ),
     ("density", "density.wgsl", &["density"]),
-    ("forces", "forces.wgsl", &["forces", "forces_walls"]),
+    (
+        "forces",
+        "forces.wgsl",
+        &["forces_views", "forces", "forces_walls"],
+    ),
     ("kick", "integrate.wgsl", &["kick"]),
 ];
 
@@ -81,11 +85,8 @@ pub fn traffic(census: &Census) -> Vec<PassTraffic> {
                 })
                 .sum();
             let gathered = match pass {
-                "density" => {
-                    census.density_evaluations
-                        * (8.0 * census.density_visited + 4.0 * census.density_accepted)
-                }
-                "forces" => 24.0 * census.forces_visited + 8.0 * census.forces_accepted,
+                "density" => census.density_evaluations * 16.0 * census.density_visited,
+                "forces" => 16.0 * (census.forces_visited + census.forces_accepted),
                 _ => 0.0,
             };
             PassTraffic {
@@ -113,8 +114,11 @@ mod tests {
         };
         let t = traffic(&census);
         let density = t.iter().find(|p| p.pass == "density").unwrap();
-        assert_eq!(density.gathered_bytes, 3.0 * (8.0 * 40.0 + 4.0 * 20.0));
-        // density binds positions, masses and accelerations (16 bytes each per particle).
+        assert_eq!(density.gathered_bytes, 3.0 * 16.0 * 40.0);
+        let forces = t.iter().find(|p| p.pass == "forces").unwrap();
+        assert_eq!(forces.gathered_bytes, 16.0 * (50.0 + 25.0));
+        // density binds positions, masses and accelerations (16 bytes each per particle); its
+        // neighbour reads are gathers.
         assert_eq!(density.streamed_bytes, 48.0);
         let sort = t.iter().find(|p| p.pass == "sort + reorder").unwrap();
         assert_eq!(sort.gathered_bytes, 0.0);

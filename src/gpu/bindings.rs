@@ -9,6 +9,22 @@
 use std::collections::BTreeMap;
 use std::sync::OnceLock;
 
+/// What a `@group(0)` binding is, read from its WGSL type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    Uniform,
+    Storage,
+    /// A `texture_2d<f32>` or `texture_2d<u32>` read with `textureLoad` (the neighbour and cell
+    /// views).
+    Texture {
+        uint: bool,
+    },
+    /// A `texture_storage_2d<rgba32float | rgba32uint, write>` (a view's writer).
+    StorageTexture {
+        uint: bool,
+    },
+}
+
 /// The bindings one entry point uses: bit b of `group0` is `@group(0) @binding(b)`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub struct Usage {
@@ -26,6 +42,8 @@ pub struct BindingPlan {
     by_entry: BTreeMap<(String, String), usize>,
     /// One bind-group layout per distinct usage.
     pub slots: Vec<Usage>,
+    /// What each `@group(0)` binding of the shared table is.
+    pub kinds: BTreeMap<u32, Kind>,
     /// The largest storage-buffer count of any entry point, and which one it is.
     pub storage_per_stage: u32,
     pub widest: (&'static str, String),
@@ -50,8 +68,11 @@ pub fn plan() -> &'static BindingPlan {
         let mut slots: Vec<Usage> = Vec::new();
         let mut widest = ("", String::new());
         let mut most = 0;
+        let mut kinds = BTreeMap::new();
         for (file, src) in super::shader_sources() {
-            for (entry, usage) in reflect(file, &src) {
+            let (entries, file_kinds) = reflect(file, &src);
+            kinds.extend(file_kinds);
+            for (entry, usage) in entries {
                 if usage.storage > most {
                     most = usage.storage;
                     widest = (file, entry.clone());
@@ -66,14 +87,16 @@ pub fn plan() -> &'static BindingPlan {
         BindingPlan {
             by_entry,
             slots,
+            kinds,
             storage_per_stage: most,
             widest,
         }
     })
 }
 
-/// Each entry point of one assembled pass and the bindings it uses.
-fn reflect(file: &str, src: &str) -> Vec<(String, Usage)> {
+/// Each entry point of one assembled pass and the bindings it uses, and what each group-0
+/// binding is.
+fn reflect(file: &str, src: &str) -> (Vec<(String, Usage)>, BTreeMap<u32, Kind>) {
     let module = naga::front::wgsl::parse_str(src)
         .unwrap_or_else(|e| panic!("{file}: {}", e.emit_to_string(src)));
     let info = naga::valid::Validator::new(
@@ -82,7 +105,41 @@ fn reflect(file: &str, src: &str) -> Vec<(String, Usage)> {
     )
     .validate(&module)
     .unwrap_or_else(|e| panic!("{file}: {e:?}"));
-    module
+    let mut kinds = BTreeMap::new();
+    for (_, var) in module.global_variables.iter() {
+        let Some(b) = &var.binding else { continue };
+        if b.group != 0 {
+            continue;
+        }
+        let kind = match (&var.space, &module.types[var.ty].inner) {
+            (naga::AddressSpace::Uniform, _) => Kind::Uniform,
+            (naga::AddressSpace::Storage { .. }, _) => Kind::Storage,
+            (
+                _,
+                naga::TypeInner::Image {
+                    class: naga::ImageClass::Storage { format, .. },
+                    ..
+                },
+            ) => Kind::StorageTexture {
+                uint: *format == naga::StorageFormat::Rgba32Uint,
+            },
+            (
+                _,
+                naga::TypeInner::Image {
+                    class: naga::ImageClass::Sampled { kind, .. },
+                    ..
+                },
+            ) => Kind::Texture {
+                uint: *kind == naga::ScalarKind::Uint,
+            },
+            _ => panic!(
+                "{file}: binding {} is of a kind the layout lacks",
+                b.binding
+            ),
+        };
+        kinds.insert(b.binding, kind);
+    }
+    let entries = module
         .entry_points
         .iter()
         .enumerate()
@@ -109,12 +166,49 @@ fn reflect(file: &str, src: &str) -> Vec<(String, Usage)> {
             }
             (ep.name.clone(), u)
         })
-        .collect()
+        .collect();
+    (entries, kinds)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The neighbour search reads this step's grid from a private copy (`sgrid` in common.wgsl);
+    /// an entry point that reads it without calling `load_grid()` would search a grid of zero
+    /// cells. naga's usage flags include the functions an entry point calls.
+    #[test]
+    fn every_entry_point_that_reads_the_grid_loads_it() {
+        let mut readers = 0;
+        for (file, src) in super::super::shader_sources() {
+            let module = naga::front::wgsl::parse_str(&src).unwrap();
+            let info = naga::valid::Validator::new(
+                naga::valid::ValidationFlags::all(),
+                naga::valid::Capabilities::all(),
+            )
+            .validate(&module)
+            .unwrap();
+            let (grid, _) = module
+                .global_variables
+                .iter()
+                .find(|(_, v)| v.name.as_deref() == Some("sgrid"))
+                .expect("common.wgsl declares the private grid");
+            for (k, ep) in module.entry_points.iter().enumerate() {
+                let uses = info.get_entry_point(k)[grid];
+                if uses.contains(naga::valid::GlobalUse::READ) {
+                    readers += 1;
+                    assert!(
+                        uses.contains(naga::valid::GlobalUse::WRITE),
+                        "{file}: {} reads sgrid without load_grid()",
+                        ep.name
+                    );
+                }
+            }
+        }
+        // density, forces_views, forces, probe_points, stats_partial, and the sort's bounds,
+        // count, scatter.
+        assert_eq!(readers, 8);
+    }
 
     #[test]
     fn every_entry_point_fits_webgpu_default_storage_limit() {

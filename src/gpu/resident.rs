@@ -5,6 +5,7 @@
 //! Particles live in two buffer sets; the sort's reorder gathers one into the other every step,
 //! so `groups[k]` binds set k as current and set 1 − k as the gather target.
 
+use super::bindings::Kind;
 use super::context::GpuContext;
 use crate::error::{Error, Result};
 use crate::model::params::SimParams;
@@ -153,8 +154,31 @@ pub const HIST_BINS: u32 = 4096;
 pub const HIST_LO: f64 = -20.0;
 pub const HIST_PER_OCTAVE: f64 = 128.0;
 
-/// Bytes per particle slot of the buffer at each `@group(0)` binding (0 for buffers sized by
-/// cells or tables); `Sizes::buffers` lists the buffers in binding order.
+/// Texels per row of the neighbour views (`NB_WIDTH` in common.wgsl): slot s is texel
+/// (s % NB_WIDTH, s / NB_WIDTH), so a view has capacity / NB_WIDTH rows.
+pub const NB_WIDTH: u32 = 2048;
+
+/// The neighbour views' texel format: a particle's four attributes, exact f32.
+pub const NB_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
+
+/// The neighbour views of common.wgsl, in binding order from `NB_FIRST_BINDING`: each is bound
+/// twice, read (bindings 24–26) and written (27–29).
+pub const NB_VIEWS: [&str; 3] = [
+    "neighbour view: position, mass",
+    "neighbour view: position, mass, h",
+    "neighbour view: velocity, density, η or Ω",
+];
+pub const NB_FIRST_BINDING: u32 = 24;
+
+/// The cell view (common.wgsl): per grid cell (first slot, largest h), read at binding
+/// `CELL_VIEW_BINDING` and written at the next. rgba32uint, which GLES 3.1 images have (rg32uint
+/// they lack).
+pub const CELL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Uint;
+pub const CELL_VIEW_BINDING: u32 = 30;
+
+/// Bytes per particle slot of the resource at each `@group(0)` binding (0 for buffers sized by
+/// cells or tables): `Sizes::buffers` in binding order, then the neighbour views, read (their
+/// traffic is the gathers the census counts, so 0 here) and written (16).
 pub fn per_particle_bytes() -> Vec<u64> {
     let one = Sizes {
         capacity: 1,
@@ -166,7 +190,15 @@ pub fn per_particle_bytes() -> Vec<u64> {
         geo: 1,
         emit_words: 1,
     };
-    one.buffers().iter().map(|b| b.per_particle).collect()
+    let views = NB_VIEWS.len();
+    one.buffers()
+        .iter()
+        .map(|b| b.per_particle)
+        .chain(std::iter::repeat_n(0, views))
+        .chain(std::iter::repeat_n(16, views))
+        // The cell view grows with the cells, not the particles.
+        .chain([0, 0])
+        .collect()
 }
 
 impl Sizes {
@@ -229,8 +261,41 @@ impl Sizes {
         v
     }
 
+    /// Rows of each neighbour view.
+    pub fn nb_rows(&self) -> u32 {
+        self.capacity.max(1).div_ceil(NB_WIDTH)
+    }
+
+    /// Rows of the cell view: every bin's start and the end of the last (max_cells + 3).
+    pub fn cell_rows(&self) -> u32 {
+        (self.max_cells as u64 + 3).div_ceil(NB_WIDTH as u64) as u32
+    }
+
+    /// The view textures, for the memory figure.
+    pub fn views(&self) -> Vec<BufferSize> {
+        let texels = NB_WIDTH as u64 * self.nb_rows() as u64;
+        let mut v: Vec<BufferSize> = NB_VIEWS
+            .iter()
+            .map(|&name| BufferSize {
+                name,
+                bytes: 16 * texels,
+                per_particle: 16,
+            })
+            .collect();
+        v.push(BufferSize {
+            name: "cell view",
+            bytes: 16 * NB_WIDTH as u64 * self.cell_rows() as u64,
+            per_particle: 0,
+        });
+        v
+    }
+
     pub fn total_bytes(&self) -> u64 {
-        self.buffers().iter().map(|b| b.bytes).sum()
+        self.buffers()
+            .iter()
+            .chain(&self.views())
+            .map(|b| b.bytes)
+            .sum()
     }
 
     /// Refuses sizes the adapter cannot hold, naming the number that does not fit.
@@ -249,6 +314,20 @@ impl Sizes {
                     b.name, b.bytes
                 )));
             }
+        }
+        if self.nb_rows() > limits.max_texture_dimension_2d {
+            let most = NB_WIDTH as u64 * limits.max_texture_dimension_2d as u64;
+            return Err(Error::bad(format!(
+                "the scene does not fit the GPU: the neighbour views need {} rows of {NB_WIDTH} texels, the adapter allows {} (max_texture_dimension_2d); this adapter holds at most {most} particles",
+                self.nb_rows(),
+                limits.max_texture_dimension_2d
+            )));
+        }
+        if self.cell_rows() > limits.max_texture_dimension_2d {
+            return Err(Error::bad(format!(
+                "the neighbour grid has {} cells, more than this adapter's cell view holds ({} rows of {NB_WIDTH}, max_texture_dimension_2d); use a larger particle spacing or a smaller domain",
+                self.max_cells, limits.max_texture_dimension_2d
+            )));
         }
         let plan = super::bindings::plan();
         let per_stage = limits.max_storage_buffers_per_shader_stage;
@@ -302,24 +381,45 @@ pub struct Layouts {
     pub probe: wgpu::BindGroupLayout,
 }
 
-/// Layout entry of `@group(0) @binding(b)` in common.wgsl: 0 is the uniform parameter block,
-/// the rest are storage buffers.
-fn layout_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
-    let ty = if binding == 0 {
-        wgpu::BufferBindingType::Uniform
-    } else {
-        wgpu::BufferBindingType::Storage { read_only: false }
+/// Layout entry of `@group(0) @binding(b)` in common.wgsl, of the kind its WGSL type says.
+fn layout_entry(binding: u32, kind: Kind) -> wgpu::BindGroupLayoutEntry {
+    let buffer = |ty| wgpu::BindingType::Buffer {
+        ty,
+        has_dynamic_offset: false,
+        min_binding_size: None,
+    };
+    let ty = match kind {
+        Kind::Uniform => buffer(wgpu::BufferBindingType::Uniform),
+        Kind::Storage => buffer(wgpu::BufferBindingType::Storage { read_only: false }),
+        Kind::Texture { uint } => wgpu::BindingType::Texture {
+            sample_type: if uint {
+                wgpu::TextureSampleType::Uint
+            } else {
+                wgpu::TextureSampleType::Float { filterable: false }
+            },
+            view_dimension: wgpu::TextureViewDimension::D2,
+            multisampled: false,
+        },
+        Kind::StorageTexture { uint } => wgpu::BindingType::StorageTexture {
+            access: wgpu::StorageTextureAccess::WriteOnly,
+            format: if uint { CELL_FORMAT } else { NB_FORMAT },
+            view_dimension: wgpu::TextureViewDimension::D2,
+        },
     };
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty,
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
+        ty,
         count: None,
     }
+}
+
+/// The kind of group-0 binding `b` (the binding plan's reflection of common.wgsl).
+fn kind_of(b: u32) -> Kind {
+    *super::bindings::plan()
+        .kinds
+        .get(&b)
+        .unwrap_or_else(|| panic!("common.wgsl has no @group(0) @binding({b})"))
 }
 
 /// The set bits of `mask`, lowest first.
@@ -334,13 +434,15 @@ impl Layouts {
         ctx.checked("the bind-group layouts", || {
             let probe = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("freshet probe"),
-                entries: &[layout_entry(1)].map(|e| wgpu::BindGroupLayoutEntry { binding: 0, ..e }),
+                entries: &[layout_entry(0, Kind::Storage)],
             });
             let groups: Vec<wgpu::BindGroupLayout> = plan
                 .slots
                 .iter()
                 .map(|u| {
-                    let entries: Vec<_> = bits(u.group0).map(layout_entry).collect();
+                    let entries: Vec<_> = bits(u.group0)
+                        .map(|b| layout_entry(b, kind_of(b)))
+                        .collect();
                     dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                         label: Some("freshet pass"),
                         entries: &entries,
@@ -397,6 +499,10 @@ pub struct Resident {
     pub partials: wgpu::Buffer,
     pub hist: wgpu::Buffer,
     pub emit: wgpu::Buffer,
+    /// The neighbour views (`NB_VIEWS`), rebuilt from the sorted set every step, and the cell
+    /// view.
+    pub views: Vec<wgpu::Texture>,
+    pub cell_view: wgpu::Texture,
     /// Per layout slot, the bind groups with set 0 and set 1 as the current one.
     pub groups: Vec<[wgpu::BindGroup; 2]>,
 }
@@ -477,6 +583,45 @@ impl Resident {
             );
             let hist = buf("histogram", 4 * HIST_BINS as u64);
             let emit = init("emission", bytemuck::cast_slice(data.emit));
+            let views: Vec<wgpu::Texture> = NB_VIEWS
+                .iter()
+                .map(|&name| {
+                    dev.create_texture(&wgpu::TextureDescriptor {
+                        label: Some(name),
+                        size: wgpu::Extent3d {
+                            width: NB_WIDTH,
+                            height: sizes.nb_rows(),
+                            depth_or_array_layers: 1,
+                        },
+                        mip_level_count: 1,
+                        sample_count: 1,
+                        dimension: wgpu::TextureDimension::D2,
+                        format: NB_FORMAT,
+                        usage: wgpu::TextureUsages::TEXTURE_BINDING
+                            | wgpu::TextureUsages::STORAGE_BINDING,
+                        view_formats: &[],
+                    })
+                })
+                .collect();
+            let cell_view = dev.create_texture(&wgpu::TextureDescriptor {
+                label: Some("cell view"),
+                size: wgpu::Extent3d {
+                    width: NB_WIDTH,
+                    height: sizes.cell_rows(),
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: CELL_FORMAT,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::STORAGE_BINDING,
+                view_formats: &[],
+            });
+            let view_of: Vec<wgpu::TextureView> = views
+                .iter()
+                .map(|t| t.create_view(&Default::default()))
+                .collect();
+            let cell_view_of = cell_view.create_view(&Default::default());
             let group = |k: usize| {
                 let (cur, other) = (&sets[k], &sets[1 - k]);
                 let bufs: [&wgpu::Buffer; 24] = [
@@ -513,7 +658,16 @@ impl Resident {
                         let entries: Vec<wgpu::BindGroupEntry> = bits(usage.group0)
                             .map(|b| wgpu::BindGroupEntry {
                                 binding: b,
-                                resource: bufs[b as usize].as_entire_binding(),
+                                resource: match bufs.get(b as usize) {
+                                    Some(buf) => buf.as_entire_binding(),
+                                    None if b >= CELL_VIEW_BINDING => {
+                                        wgpu::BindingResource::TextureView(&cell_view_of)
+                                    }
+                                    None => {
+                                        let v = (b - NB_FIRST_BINDING) as usize % NB_VIEWS.len();
+                                        wgpu::BindingResource::TextureView(&view_of[v])
+                                    }
+                                },
                             })
                             .collect();
                         dev.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -543,6 +697,8 @@ impl Resident {
                 partials,
                 hist,
                 emit,
+                views,
+                cell_view,
                 groups,
             }
         })

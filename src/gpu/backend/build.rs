@@ -13,7 +13,7 @@ use crate::gpu::forces::ForcesPass;
 use crate::gpu::integrate::IntegratePass;
 use crate::gpu::probe::ProbePass;
 use crate::gpu::resident::{
-    feature_constants, Features, Layouts, Resident, Sizes, StaticData, StepParams,
+    feature_constants, Features, Layouts, Resident, Sizes, StaticData, StepParams, NB_WIDTH,
 };
 use crate::gpu::sort::SortPass;
 use crate::gpu::stats::StatsPass;
@@ -220,12 +220,16 @@ impl GpuBackend {
             .limits
             .max_storage_buffer_binding_size
             .min(ctx.limits.max_buffer_size);
-        // Slots are u32 indices (capacity at most u32::MAX / 2).
-        let most = (max_binding / 16).min(u32::MAX as u64 / 2);
+        // Slots are u32 indices (capacity at most u32::MAX / 2); the neighbour views hold
+        // NB_WIDTH slots per texture row.
+        let rows = ctx.limits.max_texture_dimension_2d as u64;
+        let most = (max_binding / 16)
+            .min(u32::MAX as u64 / 2)
+            .min(NB_WIDTH as u64 * rows);
         let needed = scene.estimated_particles() as f64 + scene.inflow_particles();
         if needed > most as f64 {
             return Err(Error::bad(format!(
-                "the scene needs about {needed:.0} particles; this adapter holds at most {most} (the smaller of {max_binding} bytes per storage buffer, max_storage_buffer_binding_size, at 16 bytes per particle, and the u32 slot range / 2) (adapter {})",
+                "the scene needs about {needed:.0} particles; this adapter holds at most {most} (the smallest of {max_binding} bytes per storage buffer, max_storage_buffer_binding_size, at 16 bytes per particle; {rows} texture rows of {NB_WIDTH}, max_texture_dimension_2d; and the u32 slot range / 2) (adapter {})",
                 ctx.describe()
             )));
         }
