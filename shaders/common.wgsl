@@ -174,14 +174,18 @@ struct Control {
 @group(0) @binding(14) var<storage, read_write> cells: array<atomic<u32>>;
 @group(0) @binding(15) var<storage, read_write> cell_start: array<u32>;
 @group(0) @binding(16) var<storage, read_write> block_sums: array<u32>;
-// (height, 1 if NoData) per terrain cell, row 0 south.
-@group(0) @binding(17) var<storage, read_write> terrain: array<vec2<f32>>;
-// Boundary particles (x, y, volume, 0) in the cell order of their static grid.
-@group(0) @binding(18) var<storage, read_write> bnd: array<vec4<f32>>;
-@group(0) @binding(19) var<storage, read_write> bstart: array<u32>;
-// Shapes, three vec4 each: (kind 0 rect 1 circle 2 polygon, first vertex, vertex count, value),
+// The static tables, uploaded once as textures (static views; slot k is texel
+// (k % NB_WIDTH, k / NB_WIDTH), as for the neighbour views below), so that a lookup at a
+// per-invocation index is a gather and not a loop over the lanes:
+// (height, 1 if NoData, -, -) per terrain cell, row 0 south;
+@group(0) @binding(17) var terrain_view: texture_2d<f32>;
+// boundary particles (x, y, volume, 0) in the cell order of their static grid, and the grid's
+// cell starts;
+@group(0) @binding(18) var bnd_view: texture_2d<f32>;
+@group(0) @binding(19) var bstart_view: texture_2d<u32>;
+// shapes, three texels each: (kind 0 rect 1 circle 2 polygon, first vertex, vertex count, value),
 // bounding box (min, max), and (rect min, max) or (circle centre, radius, -); then the vertices.
-@group(0) @binding(20) var<storage, read_write> geo: array<vec4<f32>>;
+@group(0) @binding(20) var geo_view: texture_2d<f32>;
 // Statistics: per-workgroup partial records, then the final record; speed histogram.
 @group(0) @binding(21) var<storage, read_write> partials: array<f32>;
 @group(0) @binding(22) var<storage, read_write> hist: array<atomic<u32>>;
@@ -307,7 +311,15 @@ fn visc_laplacian(r: f32, h: f32) -> f32 {
 }
 
 fn tz(i: u32, j: u32) -> f32 {
-    return terrain[j * prm.tnx + i].x;
+    return textureLoad(terrain_view, nb_texel(j * prm.tnx + i), 0).x;
+}
+
+fn geo(k: u32) -> vec4<f32> {
+    return textureLoad(geo_view, nb_texel(k), 0);
+}
+
+fn bnd(k: u32) -> vec4<f32> {
+    return textureLoad(bnd_view, nb_texel(k), 0);
 }
 
 // Bilinear height and gradient, clamped at the edge nodes (Heightfield::sample).
@@ -348,7 +360,7 @@ fn nodata_at(p: vec2<f32>) -> bool {
     }
     let i = u32(p.x / prm.tdx);
     let j = u32(p.y / prm.tdy);
-    return i < prm.tnx && j < prm.tny && terrain[j * prm.tnx + i].y > 0.5;
+    return i < prm.tnx && j < prm.tny && textureLoad(terrain_view, nb_texel(j * prm.tnx + i), 0).y > 0.5;
 }
 
 fn edge_open(bit: u32) -> bool {
@@ -552,17 +564,18 @@ fn bnd_span(p: vec2<f32>, dy: i32) -> vec2<u32> {
         return vec2<u32>(0u, 0u);
     }
     let row = u32(cy) * prm.bnx;
-    return vec2<u32>(bstart[row + u32(a)], bstart[row + u32(b) + 1u]);
+    let first = textureLoad(bstart_view, nb_texel(row + u32(a)), 0).x;
+    return vec2<u32>(first, textureLoad(bstart_view, nb_texel(row + u32(b) + 1u), 0).x);
 }
 
 fn shape_contains(s: u32, p: vec2<f32>) -> bool {
-    let head = geo[3u * s];
-    let bb = geo[3u * s + 1u];
+    let head = geo(3u * s);
+    let bb = geo(3u * s + 1u);
     if (p.x < bb.x || p.y < bb.y || p.x > bb.z || p.y > bb.w) {
         return false;
     }
     let kind = u32(head.x);
-    let q = geo[3u * s + 2u];
+    let q = geo(3u * s + 2u);
     if (kind == 0u) {
         return true;
     }
@@ -574,8 +587,8 @@ fn shape_contains(s: u32, p: vec2<f32>) -> bool {
     let n = u32(head.z);
     var inside = false;
     for (var i = 0u; i < n; i++) {
-        let a = geo[first + i].xy;
-        let b = geo[first + (i + n - 1u) % n].xy;
+        let a = geo(first + i).xy;
+        let b = geo(first + (i + n - 1u) % n).xy;
         if ((a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x) {
             inside = !inside;
         }
@@ -585,9 +598,9 @@ fn shape_contains(s: u32, p: vec2<f32>) -> bool {
 
 // Nearest point of a shape's outline and the outward normal there (Region::nearest_on_outline).
 fn shape_nearest(s: u32, p: vec2<f32>) -> array<vec2<f32>, 2> {
-    let head = geo[3u * s];
+    let head = geo(3u * s);
     let kind = u32(head.x);
-    let q = geo[3u * s + 2u];
+    let q = geo(3u * s + 2u);
     if (kind == 1u) {
         let d = p - q.xy;
         var n = vec2<f32>(1.0, 0.0);
@@ -620,8 +633,8 @@ fn shape_nearest(s: u32, p: vec2<f32>) -> array<vec2<f32>, 2> {
     var bq = p;
     var bn = vec2<f32>(1.0, 0.0);
     for (var i = 0u; i < n; i++) {
-        let a = geo[first + i].xy;
-        let b = geo[first + (i + 1u) % n].xy;
+        let a = geo(first + i).xy;
+        let b = geo(first + (i + 1u) % n).xy;
         let ab = b - a;
         let t = clamp(dot(p - a, ab) / max(dot(ab, ab), 1e-30), 0.0, 1.0);
         let c = a + ab * t;
@@ -649,7 +662,7 @@ fn manning_at(p: vec2<f32>) -> f32 {
         for (var k = prm.zone_count; k > 0u; k--) {
             let s = prm.zone_first + k - 1u;
             if (shape_contains(s, p)) {
-                return geo[3u * s].w;
+                return geo(3u * s).w;
             }
         }
     }

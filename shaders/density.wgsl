@@ -42,7 +42,7 @@ fn boundary_sums(x: vec2<f32>, h: f32) -> vec2<f32> {
     for (var dy = -1; dy <= 1; dy++) {
         let span = bnd_span(x, dy);
         for (var k = span.x; k < span.y; k++) {
-            let b = bnd[k];
+            let b = bnd(k);
             let r = distance(x, b.xy);
             if (r < h) {
                 s += b.z * w_dwdh(r, kc);

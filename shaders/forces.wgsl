@@ -170,7 +170,7 @@ fn forces_walls(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
         for (var dy = -1; dy <= 1; dy++) {
             let span = bnd_span(me.xy, dy);
             for (var k = span.x; k < span.y; k++) {
-                let bp = bnd[k];
+                let bp = bnd(k);
                 let x = me.xy - bp.xy;
                 let r = length(x);
                 if (r >= mi.z || r <= 0.0) {

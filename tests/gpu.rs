@@ -396,6 +396,17 @@ fn scenes_too_large_for_the_adapter_are_refused_with_the_number() {
             && e.contains("at most 4194304 particles"),
         "{e}"
     );
+    // The static tables are textures of the same layout: a DEM of 5 M cells needs 2442 rows.
+    let big_dem = Sizes {
+        terrain_cells: 5_000_000,
+        ..sizes(1000)
+    };
+    assert!(big_dem.check(&limits).is_ok());
+    let e = big_dem.check(&short_rows).unwrap_err().to_string();
+    assert!(
+        e.contains("terrain table has 5000000 entries") && e.contains("2048 rows"),
+        "{e}"
+    );
 }
 
 fn assert_same_particles(

@@ -1,7 +1,8 @@
-//! Which buffers each entry point binds, read from the WGSL with naga (no device needed).
+//! Which bindings each entry point uses, read from the WGSL with naga (no device needed).
 //!
-//! Every pass is compiled with the one binding table of `shaders/common.wgsl` (24 buffers), but
-//! a pipeline's layout holds only the bindings its entry point uses. That keeps every pipeline
+//! Every pass is compiled with the one binding table of `shaders/common.wgsl` (a uniform block,
+//! 19 storage buffers and the textures of the static, neighbour and cell views), but a
+//! pipeline's layout holds only the bindings its entry point uses. That keeps every pipeline
 //! within WebGPU's default of 8 storage buffers per stage (GL adapters give 16, Metal and some
 //! mobile and integrated adapters less than Vulkan's hundreds), and it is what the device is
 //! asked for: [`BindingPlan::storage_per_stage`], not the adapter's maximum.

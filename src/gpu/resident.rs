@@ -170,6 +170,9 @@ pub const NB_VIEWS: [&str; 3] = [
 ];
 pub const NB_FIRST_BINDING: u32 = 24;
 
+/// The static views (terrain, boundary particles, their grid, geometry) are bindings 17–20.
+pub const STATIC_FIRST_BINDING: u32 = 17;
+
 /// The cell view (common.wgsl): per grid cell (first slot, largest h), read at binding
 /// `CELL_VIEW_BINDING` and written at the next. rgba32uint, which GLES 3.1 images have (rg32uint
 /// they lack).
@@ -322,6 +325,19 @@ impl Sizes {
                 self.nb_rows(),
                 limits.max_texture_dimension_2d
             )));
+        }
+        for (name, entries) in [
+            ("terrain", self.terrain_cells as u64),
+            ("boundary particle", self.boundary as u64),
+            ("geometry", self.geo as u64),
+        ] {
+            let rows = entries.div_ceil(NB_WIDTH as u64);
+            if rows > limits.max_texture_dimension_2d as u64 {
+                return Err(Error::bad(format!(
+                    "the scene does not fit the GPU: its {name} table has {entries} entries, more than this adapter's textures hold ({} rows of {NB_WIDTH}, max_texture_dimension_2d)",
+                    limits.max_texture_dimension_2d
+                )));
+            }
         }
         if self.cell_rows() > limits.max_texture_dimension_2d {
             return Err(Error::bad(format!(
@@ -492,10 +508,12 @@ pub struct Resident {
     pub cells: wgpu::Buffer,
     pub cell_start: wgpu::Buffer,
     pub block_sums: wgpu::Buffer,
-    pub terrain: wgpu::Buffer,
-    pub bnd: wgpu::Buffer,
-    pub bstart: wgpu::Buffer,
-    pub geo: wgpu::Buffer,
+    /// The static views (common.wgsl, bindings 17–20): terrain, boundary particles and their
+    /// grid, geometry, uploaded once.
+    pub terrain: wgpu::Texture,
+    pub bnd: wgpu::Texture,
+    pub bstart: wgpu::Texture,
+    pub geo: wgpu::Texture,
     pub partials: wgpu::Buffer,
     pub hist: wgpu::Buffer,
     pub emit: wgpu::Buffer,
@@ -573,10 +591,50 @@ impl Resident {
             let cells = buf("cells", 8 * bins);
             let cell_start = buf("cell starts", 4 * (bins + 1));
             let block_sums = buf("block sums", 4 * bins.div_ceil(256));
-            let terrain = init("terrain", bytemuck::cast_slice(data.terrain));
-            let bnd = init("boundary", bytemuck::cast_slice(data.boundary));
-            let bstart = init("boundary grid", bytemuck::cast_slice(data.boundary_start));
-            let geo = init("geometry", bytemuck::cast_slice(data.geo));
+            // A static table as a texture of NB_WIDTH texels per row, zero-padded.
+            let table = |label: &str, format: wgpu::TextureFormat, texel: usize, data: &[u8]| {
+                let rows = (data.len() / texel).div_ceil(NB_WIDTH as usize).max(1);
+                let mut bytes = data.to_vec();
+                bytes.resize(rows * NB_WIDTH as usize * texel, 0);
+                dev.create_texture_with_data(
+                    &ctx.queue,
+                    &wgpu::TextureDescriptor {
+                        label: Some(label),
+                        size: wgpu::Extent3d {
+                            width: NB_WIDTH,
+                            height: rows as u32,
+                            depth_or_array_layers: 1,
+                        },
+                        mip_level_count: 1,
+                        sample_count: 1,
+                        dimension: wgpu::TextureDimension::D2,
+                        format,
+                        usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                        view_formats: &[],
+                    },
+                    wgpu::util::TextureDataOrder::LayerMajor,
+                    &bytes,
+                )
+            };
+            use wgpu::TextureFormat::{R32Uint, Rg32Float, Rgba32Float};
+            let terrain = table("terrain", Rg32Float, 8, bytemuck::cast_slice(data.terrain));
+            let bnd = table(
+                "boundary",
+                Rgba32Float,
+                16,
+                bytemuck::cast_slice(data.boundary),
+            );
+            let bstart = table(
+                "boundary grid",
+                R32Uint,
+                4,
+                bytemuck::cast_slice(data.boundary_start),
+            );
+            let geo = table("geometry", Rgba32Float, 16, bytemuck::cast_slice(data.geo));
+            let static_of: Vec<wgpu::TextureView> = [&terrain, &bnd, &bstart, &geo]
+                .iter()
+                .map(|t| t.create_view(&Default::default()))
+                .collect();
             let partials = buf(
                 "statistics",
                 4 * STAT_QUANTITIES as u64 * (sizes.stat_records() as u64 + 1),
@@ -624,31 +682,32 @@ impl Resident {
             let cell_view_of = cell_view.create_view(&Default::default());
             let group = |k: usize| {
                 let (cur, other) = (&sets[k], &sets[1 - k]);
-                let bufs: [&wgpu::Buffer; 24] = [
-                    &params_buf,
-                    &ctl,
-                    &dts,
-                    &cur.pv,
-                    &cur.mr,
-                    &cur.pz,
-                    &cur.ax,
-                    &cur.ids,
-                    &other.pv,
-                    &other.mr,
-                    &other.pz,
-                    &other.ax,
-                    &other.ids,
-                    &order,
-                    &cells,
-                    &cell_start,
-                    &block_sums,
-                    &terrain,
-                    &bnd,
-                    &bstart,
-                    &geo,
-                    &partials,
-                    &hist,
-                    &emit,
+                // Bindings 17–20 are the static views.
+                let bufs: [Option<&wgpu::Buffer>; 24] = [
+                    Some(&params_buf),
+                    Some(&ctl),
+                    Some(&dts),
+                    Some(&cur.pv),
+                    Some(&cur.mr),
+                    Some(&cur.pz),
+                    Some(&cur.ax),
+                    Some(&cur.ids),
+                    Some(&other.pv),
+                    Some(&other.mr),
+                    Some(&other.pz),
+                    Some(&other.ax),
+                    Some(&other.ids),
+                    Some(&order),
+                    Some(&cells),
+                    Some(&cell_start),
+                    Some(&block_sums),
+                    None,
+                    None,
+                    None,
+                    None,
+                    Some(&partials),
+                    Some(&hist),
+                    Some(&emit),
                 ];
                 layouts
                     .groups
@@ -659,7 +718,10 @@ impl Resident {
                             .map(|b| wgpu::BindGroupEntry {
                                 binding: b,
                                 resource: match bufs.get(b as usize) {
-                                    Some(buf) => buf.as_entire_binding(),
+                                    Some(Some(buf)) => buf.as_entire_binding(),
+                                    Some(None) => wgpu::BindingResource::TextureView(
+                                        &static_of[(b - STATIC_FIRST_BINDING) as usize],
+                                    ),
                                     None if b >= CELL_VIEW_BINDING => {
                                         wgpu::BindingResource::TextureView(&cell_view_of)
                                     }
