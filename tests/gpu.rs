@@ -407,6 +407,20 @@ fn scenes_too_large_for_the_adapter_are_refused_with_the_number() {
         e.contains("terrain table has 5000000 entries") && e.contains("2048 rows"),
         "{e}"
     );
+    // A DEM larger than one storage buffer (20 M cells, 160 MB) fits a texture of 16384 rows.
+    let huge_dem = Sizes {
+        terrain_cells: 20_000_000,
+        ..sizes(1000)
+    };
+    let tall = wgpu::Limits {
+        max_texture_dimension_2d: 16384,
+        ..limits
+    };
+    assert!(
+        huge_dem.check(&tall).is_ok(),
+        "{:?}",
+        huge_dem.check(&tall).err()
+    );
 }
 
 fn assert_same_particles(

@@ -306,8 +306,10 @@ impl Sizes {
         let max_binding = limits
             .max_storage_buffer_binding_size
             .min(limits.max_buffer_size);
-        for b in self.buffers() {
-            if b.bytes > max_binding {
+        // Bindings 17–20 are the static views (textures, checked by rows below).
+        let statics = STATIC_FIRST_BINDING as usize..STATIC_FIRST_BINDING as usize + 4;
+        for (k, b) in self.buffers().into_iter().enumerate() {
+            if b.bytes > max_binding && !statics.contains(&k) {
                 let hint = max_binding
                     .checked_div(b.per_particle)
                     .map(|n| format!("; this adapter holds at most {n} particles"))
@@ -329,6 +331,7 @@ impl Sizes {
         for (name, entries) in [
             ("terrain", self.terrain_cells as u64),
             ("boundary particle", self.boundary as u64),
+            ("boundary grid", self.boundary_cells as u64 + 1),
             ("geometry", self.geo as u64),
         ] {
             let rows = entries.div_ceil(NB_WIDTH as u64);
@@ -868,8 +871,11 @@ pub fn kernels(
         let module = match runtime_checks(ctx) {
             Some(checks) => unsafe {
                 // SAFETY: naga still validates the module. Without its runtime checks, buffer
-                // accesses stay in bounds by the device's robust buffer access (above), and
-                // every loop of these shaders is bounded by a particle, cell or vertex count.
+                // accesses stay in bounds by the device's robust buffer access (above); texel
+                // indices are in range by construction (slots below the capacity, bins below
+                // max_cells + 3, terrain cells clamped to the grid, table entries from the
+                // tables' own counts), which robust buffer access does not cover; and every
+                // loop of these shaders is bounded by a particle, cell or vertex count.
                 ctx.device.create_shader_module_trusted(desc, checks)
             },
             None => ctx.device.create_shader_module(desc),
