@@ -615,9 +615,7 @@ fn malformed_inputs_of_every_kind_are_refused() {
 /// the guard; closed edges, so mirror images) writes the same statistics and depth fields.
 #[test]
 fn shader_runtime_checks_do_not_change_a_gpu_run() {
-    if freshet::gpu::GpuContext::new().unwrap().is_none() {
-        assert!(std::env::var_os("CI").is_none(), "CI needs an adapter");
-        eprintln!("skipping: no GPU adapter");
+    if !common::gpu_available() {
         return;
     }
     let scene = common::scenes_dir().join("obstacles.toml");

@@ -87,9 +87,7 @@ fn sigkill_then_resume_is_bit_identical() {
 /// The same on the GPU backend: cells ordered by particle id make its runs reproducible.
 #[test]
 fn sigkill_then_resume_is_bit_identical_on_the_gpu() {
-    if freshet::gpu::GpuContext::new().unwrap().is_none() {
-        assert!(std::env::var_os("CI").is_none(), "CI needs a GPU adapter");
-        eprintln!("skipping: no GPU adapter");
+    if !common::gpu_available() {
         return;
     }
     sigkill_then_resume_on("gpu", &LONG, "fields/depth_30.asc");
@@ -112,10 +110,8 @@ fn sigkill_then_resume_with_inflows_is_bit_identical_on_both_backends() {
         "time.fields=[60.0]",
     ];
     let mut backends = vec!["cpu"];
-    if freshet::gpu::GpuContext::new().unwrap().is_some() {
+    if common::gpu_available() {
         backends.push("gpu");
-    } else {
-        assert!(std::env::var_os("CI").is_none(), "CI needs a GPU adapter");
     }
     for b in backends {
         sigkill_then_resume_on(b, &args, "fields/depth_60.asc");

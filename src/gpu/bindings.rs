@@ -95,9 +95,9 @@ pub fn plan() -> &'static BindingPlan {
     })
 }
 
-/// Each entry point of one assembled pass and the bindings it uses, and what each group-0
-/// binding is.
-fn reflect(file: &str, src: &str) -> (Vec<(String, Usage)>, BTreeMap<u32, Kind>) {
+/// One assembled pass parsed and validated by naga (panics with the error: the shaders ship with
+/// the binary, so a failure is a programming error the tests catch).
+fn validated(file: &str, src: &str) -> (naga::Module, naga::valid::ModuleInfo) {
     let module = naga::front::wgsl::parse_str(src)
         .unwrap_or_else(|e| panic!("{file}: {}", e.emit_to_string(src)));
     let info = naga::valid::Validator::new(
@@ -106,6 +106,13 @@ fn reflect(file: &str, src: &str) -> (Vec<(String, Usage)>, BTreeMap<u32, Kind>)
     )
     .validate(&module)
     .unwrap_or_else(|e| panic!("{file}: {e:?}"));
+    (module, info)
+}
+
+/// Each entry point of one assembled pass and the bindings it uses, and what each group-0
+/// binding is.
+fn reflect(file: &str, src: &str) -> (Vec<(String, Usage)>, BTreeMap<u32, Kind>) {
+    let (module, info) = validated(file, src);
     let mut kinds = BTreeMap::new();
     for (_, var) in module.global_variables.iter() {
         let Some(b) = &var.binding else { continue };
@@ -182,13 +189,7 @@ mod tests {
     fn every_entry_point_that_reads_the_grid_loads_it() {
         let mut readers = 0;
         for (file, src) in super::super::shader_sources() {
-            let module = naga::front::wgsl::parse_str(&src).unwrap();
-            let info = naga::valid::Validator::new(
-                naga::valid::ValidationFlags::all(),
-                naga::valid::Capabilities::all(),
-            )
-            .validate(&module)
-            .unwrap();
+            let (module, info) = validated(file, &src);
             let (grid, _) = module
                 .global_variables
                 .iter()

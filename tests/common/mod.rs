@@ -33,21 +33,30 @@ pub fn data_dir() -> Option<PathBuf> {
     }
 }
 
-/// The backends to run a backend-generic test on: the CPU, and the GPU when an adapter exists
-/// (under CI an adapter must exist: lavapipe).
-pub fn backends() -> Vec<freshet::backend::BackendChoice> {
-    use freshet::backend::BackendChoice;
-    let mut v = vec![BackendChoice::Cpu];
+/// Whether a GPU adapter exists, for a GPU test to run or skip; under CI one must exist
+/// (lavapipe).
+pub fn gpu_available() -> bool {
     match freshet::gpu::GpuContext::new() {
-        Ok(Some(_)) => v.push(BackendChoice::Gpu),
+        Ok(Some(_)) => true,
         other => {
             assert!(
                 std::env::var_os("CI").is_none(),
                 "CI: no GPU adapter ({:?}); lavapipe (mesa-vulkan-drivers) must be installed",
                 other.err()
             );
-            eprintln!("no GPU adapter: CPU only");
+            eprintln!("no GPU adapter: skipping the GPU");
+            false
         }
+    }
+}
+
+/// The backends to run a backend-generic test on: the CPU, and the GPU when an adapter exists
+/// (under CI an adapter must exist: lavapipe).
+pub fn backends() -> Vec<freshet::backend::BackendChoice> {
+    use freshet::backend::BackendChoice;
+    let mut v = vec![BackendChoice::Cpu];
+    if gpu_available() {
+        v.push(BackendChoice::Gpu);
     }
     v
 }
