@@ -73,25 +73,17 @@ fn rho_of_h(x: vec2<f32>, h: f32) -> vec2<f32> {
     return vec2<f32>(rho, drho);
 }
 
-// The largest h of the workgroup, folded into ctl.hmax_bits by one atomic per workgroup (one
-// per particle on a single address serialises every core on it).
-var<workgroup> group_hmax: atomic<u32>;
-
 @compute @workgroup_size(64)
-fn density(
-    @builtin(global_invocation_id) gid: vec3<u32>,
-    @builtin(num_workgroups) nwg: vec3<u32>,
-    @builtin(local_invocation_index) lid: u32,
-) {
-    if (lid == 0u) {
-        atomicStore(&group_hmax, 0u);
-    }
-    workgroupBarrier();
+fn density(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = linear(gid, nwg);
     load_grid();
     if (ctl.running != 0u && i < ctl.n_sheet) {
         let h = bitcast<u32>(solve(i));
-        atomicMax(&group_hmax, h);
+        // The sheet's largest h: only a particle that a plain load shows may raise it takes the
+        // atomic (one per particle on one word would serialise every core on it).
+        if (h > atomicLoad(&ctl.hmax_bits)) {
+            atomicMax(&ctl.hmax_bits, h);
+        }
         // The cell's largest h bounds its particles' supports for the forces pass.
         atomicMax(&cells[cell_index(pv[i].xy)], h);
         if (COUNT) {
@@ -99,10 +91,6 @@ fn density(
             atomicAdd(&ctl.census[1], visited);
             atomicAdd(&ctl.census[2], accepted);
         }
-    }
-    workgroupBarrier();
-    if (lid == 0u) {
-        atomicMax(&ctl.hmax_bits, atomicLoad(&group_hmax));
     }
 }
 

@@ -205,6 +205,21 @@ fn report_bad(i: u32, kind: u32, x: f32, y: f32) {
     }
 }
 
+// The next dt's reductions. Each word only ever moves one way, so a value that a plain load
+// shows cannot win needs no atomic: most particles skip it, where an atomic each on one word
+// would serialise every core on it.
+fn lower(dt_bits: u32) {
+    if (dt_bits < atomicLoad(&ctl.accdt_bits)) {
+        atomicMin(&ctl.accdt_bits, dt_bits);
+    }
+}
+
+fn raise(rate_bits: u32) {
+    if (rate_bits > atomicLoad(&ctl.rate_bits)) {
+        atomicMax(&ctl.rate_bits, rate_bits);
+    }
+}
+
 @compute @workgroup_size(64)
 fn kick(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = linear(gid, nwg);
@@ -227,14 +242,14 @@ fn kick(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         rate = (c + length(v)) / m.z;
         let acc = length(ax[i].xy);
         if (acc > 0.0) {
-            atomicMin(&ctl.accdt_bits, f_bits(0.25 * sqrt(m.z / acc)));
+            lower(f_bits(0.25 * sqrt(m.z / acc)));
         }
     } else {
         // Falling particles move at most C·h0 a step, so they meet the surface.
         rate = (length(pvi.zw) + abs(pz[i].w) + sqrt(g * prm.h0)) / prm.h0;
     }
     if (is_finite(rate)) {
-        atomicMax(&ctl.rate_bits, f_bits(rate));
+        raise(f_bits(rate));
     }
     if (!(is_finite(pvi.x) && is_finite(pvi.y))) {
         report_bad(i, 1u, pvi.x, pvi.y);

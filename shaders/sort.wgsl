@@ -35,22 +35,32 @@ fn stride(nwg: vec3<u32>) -> u32 {
     return nwg.x * nwg.y * 64u;
 }
 
+// The sheet's extent in cells. Each invocation reduces a strided share of the particles in
+// registers and folds it into Control with four atomics: an atomic per particle on the same
+// four words serialises every core on them (the host dispatches one invocation per
+// BOUNDS_SHARE particles, src/gpu/sort.rs).
 @compute @workgroup_size(64)
 fn bounds(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = linear(gid, nwg);
     load_grid();
-    if (ctl.running == 0u || i >= ctl.n_prev) {
+    if (ctl.running == 0u) {
         return;
     }
-    let z = pz[i].z;
-    if (z > 1.0e38 || (AIRBORNE && is_air(z))) {
-        return;
+    var lo = vec2<i32>(1 << 30u);
+    var hi = vec2<i32>(-(1 << 30u));
+    for (var i = linear(gid, nwg); i < ctl.n_prev; i += stride(nwg)) {
+        let z = pz[i].z;
+        if (!(z > 1.0e38 || (AIRBORNE && is_air(z)))) {
+            let c = domain_cell(pv[i].xy);
+            lo = min(lo, c);
+            hi = max(hi, c);
+        }
     }
-    let c = domain_cell(pv[i].xy);
-    atomicMin(&ctl.lo_x, c.x);
-    atomicMin(&ctl.lo_y, c.y);
-    atomicMax(&ctl.hi_x, c.x);
-    atomicMax(&ctl.hi_y, c.y);
+    if (lo.x <= hi.x) {
+        atomicMin(&ctl.lo_x, lo.x);
+        atomicMin(&ctl.lo_y, lo.y);
+        atomicMax(&ctl.hi_x, hi.x);
+        atomicMax(&ctl.hi_y, hi.y);
+    }
 }
 
 // The window: the sheet's cells and one around them, clipped to the domain's cells (where the
@@ -104,9 +114,10 @@ fn count(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     }
 }
 
-// Inclusive Hillis–Steele scan of `scratch` by the 256 threads of a workgroup.
-fn scan_scratch(t: u32) {
-    for (var d = 1u; d < BLOCK; d = d * 2u) {
+// Inclusive Hillis–Steele scan of the first `size` words of `scratch` by as many threads of
+// a workgroup.
+fn scan_scratch(t: u32, size: u32) {
+    for (var d = 1u; d < size; d = d * 2u) {
         workgroupBarrier();
         var v = 0u;
         if (t >= d) {
@@ -118,24 +129,47 @@ fn scan_scratch(t: u32) {
     workgroupBarrier();
 }
 
-@compute @workgroup_size(256)
+// The count of bin c, 0 past the last bin.
+fn bin_count(c: u32) -> u32 {
+    if (c < bins()) {
+        return atomicLoad(&cells[c]);
+    }
+    return 0u;
+}
+
+fn set_start(c: u32, s: u32) {
+    if (c < bins()) {
+        cell_start[c] = s;
+    }
+}
+
+// Exclusive scan of each block of BLOCK bin counts into cell_start, and the block's total.
+// Each of the 64 invocations adds up 4 consecutive bins in registers and the workgroup scans
+// the 64 sums: a quarter of the invocations, each through 13 barriers instead of 17 (a CPU
+// driver runs a workgroup's invocations as coroutines and switches each of them at every
+// barrier). The sums are integers, so the order of the additions does not matter.
+const SCAN_LANES: u32 = 64u;
+
+@compute @workgroup_size(64)
 fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     if (ctl.running == 0u) {
         return;
     }
     let t = lid.x;
     for (var blk = wid.x; blk < ctl.nblocks; blk += nwg.x) {
-        let c = blk * BLOCK + t;
-        var v = 0u;
-        if (c < bins()) {
-            v = atomicLoad(&cells[c]);
-        }
-        scratch[t] = v;
-        scan_scratch(t);
-        if (c < bins()) {
-            cell_start[c] = scratch[t] - v;
-        }
-        if (t == BLOCK - 1u) {
+        let c = blk * BLOCK + 4u * t;
+        let p0 = bin_count(c);
+        let p1 = p0 + bin_count(c + 1u);
+        let p2 = p1 + bin_count(c + 2u);
+        let p3 = p2 + bin_count(c + 3u);
+        scratch[t] = p3;
+        scan_scratch(t, SCAN_LANES);
+        let before = scratch[t] - p3;
+        set_start(c, before);
+        set_start(c + 1u, before + p0);
+        set_start(c + 2u, before + p1);
+        set_start(c + 3u, before + p2);
+        if (t == SCAN_LANES - 1u) {
             block_sums[blk] = scratch[t];
         }
         workgroupBarrier();
@@ -157,7 +191,7 @@ fn scan_totals(@builtin(local_invocation_id) lid: vec3<u32>) {
             v = block_sums[b];
         }
         scratch[t] = v;
-        scan_scratch(t);
+        scan_scratch(t, BLOCK);
         if (b < ctl.nblocks) {
             block_sums[b] = carry + scratch[t] - v;
         }

@@ -39,13 +39,16 @@ impl PassTraffic {
     }
 }
 
-/// The entry points of each pass group as `GpuBackend::profile` times them (its "kick" is the
-/// closing half kick alone).
-const GROUPS: [(&str, &str, &[&str]); 4] = [
+/// The entry points of each pass group as `GpuBackend::profile` times them ("kick + drift" is
+/// the step's first half kick and drift, "kick" the closing half kick; the one-thread entry
+/// points stream nothing per particle).
+const GROUPS: [(&str, &str, &[&str]); 5] = [
+    ("kick + drift", "integrate.wgsl", &["kick_drift"]),
     (
         "sort + reorder",
         "sort.wgsl",
         &[
+            "bounds",
             "clear",
             "count",
             "scan_blocks",

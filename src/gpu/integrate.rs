@@ -38,6 +38,12 @@ impl IntegratePass {
         self.kick_drift.dispatch(pass, b, n, max_dim);
     }
 
+    /// The first half kick and the drift alone (`freshet bench`'s profile: with dt = 0 it
+    /// leaves the state as it was).
+    pub fn record_drift(&self, pass: &mut wgpu::ComputePass, b: Bind, n: u32, max_dim: u32) {
+        self.kick_drift.dispatch(pass, b, n, max_dim);
+    }
+
     /// The second half kick and the reductions for the next dt.
     pub fn record_end(&self, pass: &mut wgpu::ComputePass, b: Bind, n: u32, max_dim: u32) {
         self.kick.dispatch(pass, b, n, max_dim);

@@ -7,6 +7,10 @@ use super::resident::{kernels, Bind, Kernel, Layouts, Resident};
 use super::GpuContext;
 use crate::error::Result;
 
+/// Particles per invocation of `bounds`, which reduces its share in registers: a few atomics
+/// per invocation instead of four per particle on the same words.
+const BOUNDS_SHARE: u32 = 16;
+
 pub struct SortPass {
     bounds: Kernel,
     grid: Kernel,
@@ -33,7 +37,7 @@ impl SortPass {
                 ("grid", 1),
                 ("clear", 64),
                 ("count", 64),
-                ("scan_blocks", 256),
+                ("scan_blocks", 64),
                 ("scan_totals", 256),
                 ("add_offsets", 64),
                 ("scatter", 64),
@@ -77,7 +81,8 @@ impl SortPass {
         max_dim: u32,
     ) {
         let bins = cells.min(res.sizes.max_cells) + 2;
-        self.bounds.dispatch(pass, b, n, max_dim);
+        self.bounds
+            .dispatch(pass, b, n.div_ceil(BOUNDS_SHARE), max_dim);
         self.grid.dispatch_groups(pass, b, 1);
         self.clear.dispatch(pass, b, bins, max_dim);
         self.count.dispatch(pass, b, n, max_dim);

@@ -61,6 +61,15 @@ impl GpuBackend {
         let mut out = Vec::new();
         let groups: Vec<(&'static str, u32, Rec)> = vec![
             (
+                "kick + drift",
+                1,
+                Box::new(|pass: &mut wgpu::ComputePass| {
+                    self.passes
+                        .integrate
+                        .record_drift(pass, self.res.bind(p), n, MAX_DIM);
+                }),
+            ),
+            (
                 "sort + reorder",
                 2,
                 Box::new(|pass: &mut wgpu::ComputePass| {
