@@ -33,7 +33,10 @@ type Rec<'a> = Box<dyn Fn(&mut wgpu::ComputePass) + 'a>;
 
 impl GpuBackend {
     /// Milliseconds per step of each pass group, each repeated `reps` times alone (with a
-    /// device sync around each group). The state is left as it was.
+    /// device sync around each group). Positions and velocities are left as they were (dt is 0
+    /// and the sort runs twice); density and forces recompute what they hold from the same
+    /// positions (h and ρ move within the Newton tolerance), and `kick_drift` sets the
+    /// restraint's previous positions to the current ones. A bench, not a run, comes after it.
     pub fn profile(&mut self, reps: u32) -> Result<Vec<PassTime>> {
         let n = self.n_alive;
         self.start_batch(0.0, 0);
