@@ -35,6 +35,11 @@ fn stride(nwg: vec3<u32>) -> u32 {
     return nwg.x * nwg.y * 64u;
 }
 
+// An empty extent (lo > hi), as `grid` leaves Control's for the next step (the host's
+// EMPTY_BOUNDS).
+const EMPTY_LO: i32 = 1 << 30u;
+const EMPTY_HI: i32 = -(1 << 30u);
+
 // The sheet's extent in cells. Each invocation reduces a strided share of the particles in
 // registers and folds it into Control with four atomics: an atomic per particle on the same
 // four words serialises every core on them (the host dispatches one invocation per
@@ -45,8 +50,8 @@ fn bounds(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     if (ctl.running == 0u) {
         return;
     }
-    var lo = vec2<i32>(1 << 30u);
-    var hi = vec2<i32>(-(1 << 30u));
+    var lo = vec2<i32>(EMPTY_LO);
+    var hi = vec2<i32>(EMPTY_HI);
     for (var i = linear(gid, nwg); i < ctl.n_prev; i += stride(nwg)) {
         let z = pz[i].z;
         if (!(z > 1.0e38 || (AIRBORNE && is_air(z)))) {
@@ -88,10 +93,10 @@ fn grid() {
     ctl.ny = u32(hi.y - lo.y + 1);
     ctl.ncells = ctl.nx * ctl.ny;
     ctl.nblocks = (ctl.ncells + 2u + 255u) / 256u;
-    atomicStore(&ctl.lo_x, 1 << 30u);
-    atomicStore(&ctl.lo_y, 1 << 30u);
-    atomicStore(&ctl.hi_x, -(1 << 30u));
-    atomicStore(&ctl.hi_y, -(1 << 30u));
+    atomicStore(&ctl.lo_x, EMPTY_LO);
+    atomicStore(&ctl.lo_y, EMPTY_LO);
+    atomicStore(&ctl.hi_x, EMPTY_HI);
+    atomicStore(&ctl.hi_y, EMPTY_HI);
 }
 
 @compute @workgroup_size(64)

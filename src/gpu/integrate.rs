@@ -35,11 +35,11 @@ impl IntegratePass {
     /// dt and this step's grid, then the first half kick and the drift.
     pub fn record_begin(&self, pass: &mut wgpu::ComputePass, b: Bind, n: u32, max_dim: u32) {
         self.step_begin.dispatch_groups(pass, b, 1);
-        self.kick_drift.dispatch(pass, b, n, max_dim);
+        self.record_drift(pass, b, n, max_dim);
     }
 
-    /// The first half kick and the drift alone (`freshet bench`'s profile: with dt = 0 it
-    /// leaves the state as it was).
+    /// The first half kick and the drift alone (also `freshet bench`'s profile, with dt = 0:
+    /// positions and velocities stay, the restraint's previous positions become the current).
     pub fn record_drift(&self, pass: &mut wgpu::ComputePass, b: Bind, n: u32, max_dim: u32) {
         self.kick_drift.dispatch(pass, b, n, max_dim);
     }
