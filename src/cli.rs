@@ -158,6 +158,10 @@ pub enum Command {
         /// Only the cases whose name contains this.
         #[arg(long)]
         case: Option<String>,
+        /// Also find each lake's most unstable linear mode at rest (CPU, f64): rest_modes.md
+        /// and rest_modes.csv. Not judged; it explains a lake's verdict.
+        #[arg(long)]
+        rest_modes: bool,
     },
     /// The paper's experiments as measured tables: Fig. 8 (the restraint on and off), Fig. 9
     /// (obstacles), Table 3 (steps/s at 12k and 60k particles, with and without rendering);

@@ -61,9 +61,12 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             }
             None => crate::bench::cmd_bench(&backend, &particles, steps, json, out.as_deref()),
         },
-        Some(Command::Stress { backend, out, case }) => {
-            crate::stress::cmd_stress(&backend, &out, case.as_deref())
-        }
+        Some(Command::Stress {
+            backend,
+            out,
+            case,
+            rest_modes,
+        }) => crate::stress::cmd_stress(&backend, &out, case.as_deref(), rest_modes),
         Some(Command::Paper {
             experiments,
             backend,

@@ -90,3 +90,57 @@ fn the_lattice_spans_the_domain_in_whole_cells() {
         assert!(p.x >= 0.5 * cx - 1e-6 && p.x <= w - 0.5 * cx + 1e-6, "{p}");
     }
 }
+
+const MEREWETHER_HOUSES: &str = r#"
+[terrain]
+kind = "file"
+path = "data:merewether/topography1.asc"
+nodata = "wall"
+[particles]
+spacing = 4.0
+[time]
+end = 300.0
+output_every = 30.0
+[[water]]
+region = { rect = [-1e9, -1e9, 1e9, 1e9] }
+level = 21.0
+[[obstacle]]
+kind = "polygon"
+files = "data:merewether/houses/*.csv"
+"#;
+
+/// The rest-mode finder (`cpu::modes`) predicts what the run does: a lake whose rest state has a
+/// static mode (λ > 0) leaves rest at a rate no faster than √λ (damping only slows it) and not
+/// much slower; one without stays at round-off. The analysis leaves the state as it found it.
+#[test]
+fn the_rest_mode_predicts_how_the_merewether_lake_with_houses_leaves_rest() {
+    let Some(_) = common::data_dir() else { return };
+    let here = std::path::Path::new(".");
+    let s = Scene::from_text(MEREWETHER_HOUSES, "mw.toml", "mw", here, &[]).unwrap();
+    let mut b = CpuBackend::new(&s).unwrap();
+    let before = b.snapshot().unwrap();
+    let mode = b.rest_mode(&freshet::cpu::modes::ModeSearch::default());
+    let after = b.snapshot().unwrap();
+    let same = before.pos == after.pos && before.h == after.h && before.rho == after.rho;
+    assert!(same, "the analysis changed the state");
+    assert!(mode.residual < 0.05 || mode.lambda <= 0.0, "{mode:?}");
+    let speed_at = |b: &mut CpuBackend, t: f64| {
+        b.advance_to(t).unwrap();
+        b.stats().unwrap().max_speed
+    };
+    let (v1, v2) = (speed_at(&mut b, 120.0), speed_at(&mut b, 180.0));
+    if mode.lambda > 1e-4 {
+        let rate = (v2 / v1).ln() / 60.0;
+        let bound = mode.growth_rate;
+        assert!(
+            rate <= 1.1 * bound && rate >= 0.3 * bound,
+            "measured growth {rate:.4}/s against √λ = {bound:.4}/s ({v1:.2e} → {v2:.2e} m/s): {mode:?}"
+        );
+        assert!(mode.wall_distance < 2.0 * s.params.h0 as f64, "{mode:?}");
+    } else {
+        assert!(
+            v2 < 1e-8,
+            "no growing mode ({mode:?}) yet {v2:.2e} m/s at 180 s"
+        );
+    }
+}

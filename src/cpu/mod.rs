@@ -10,6 +10,7 @@ pub mod density;
 pub mod forces;
 pub mod grid;
 pub mod integrate;
+pub mod modes;
 mod probe;
 mod state;
 

@@ -3,6 +3,9 @@
 //! NaN-free, particles never inside obstacles, NoData or outside a closed domain, the volume
 //! ledger, a maximum speed against a physical bound, energy not growing without a source, and
 //! a bounded neighbour count. Writes `stress.md` and `stress.csv`; fails if any case fails.
+//! With `--rest-modes` it also reports each lake's most unstable linear mode (`rest_modes`).
+
+mod rest_modes;
 
 use crate::backend::{make_backend, Backend, BackendChoice};
 use crate::error::{Error, Result};
@@ -211,7 +214,12 @@ fn cases() -> Vec<Case> {
 }
 
 /// Runs every case on every backend; writes `stress.md` and `stress.csv` into `out`.
-pub fn cmd_stress(backends: &[BackendChoice], out: &Path, only: Option<&str>) -> Result<()> {
+pub fn cmd_stress(
+    backends: &[BackendChoice],
+    out: &Path,
+    only: Option<&str>,
+    rest_modes: bool,
+) -> Result<()> {
     std::fs::create_dir_all(out).map_err(|e| Error::output_io(out, e))?;
     let mut results = Vec::new();
     println!(
@@ -251,6 +259,14 @@ pub fn cmd_stress(backends: &[BackendChoice], out: &Path, only: Option<&str>) ->
         }
     }
     write_reports(&results, out)?;
+    if rest_modes {
+        let lakes: Vec<Case> = cases()
+            .into_iter()
+            .filter(|c| matches!(c.expect, Expect::Rest { .. }))
+            .filter(|c| only.is_none_or(|o| c.name.contains(o)))
+            .collect();
+        rest_modes::report(&lakes, out)?;
+    }
     let failed = results.iter().filter(|r| !r.pass).count();
     if failed > 0 {
         return Err(Error::run(format!(
@@ -299,9 +315,7 @@ fn run_case(case: &Case, choice: BackendChoice, out: &Path) -> Outcome {
             return o;
         }
     }
-    let text = format!("name = \"{}\"\n{}", case.name, case.scene);
-    let file = format!("{}.toml", case.name);
-    let scene = match Scene::from_text(&text, &file, case.name, out, &[]) {
+    let scene = match case_scene(case, out) {
         Ok(s) => s,
         Err(e) => {
             let msg = e.to_string();
@@ -399,6 +413,13 @@ fn run_case(case: &Case, choice: BackendChoice, out: &Path) -> Outcome {
         }
     }
     o
+}
+
+/// The case's scene, read as if from `<out>/<name>.toml` (its files beside it).
+fn case_scene(case: &Case, out: &Path) -> Result<Scene> {
+    let text = format!("name = \"{}\"\n{}", case.name, case.scene);
+    let file = format!("{}.toml", case.name);
+    Scene::from_text(&text, &file, case.name, out, &[])
 }
 
 /// Steps the case frame by frame, keeping the worst figures; Err on an instability.

@@ -1,0 +1,121 @@
+//! `freshet stress --rest-modes`: each lake's most unstable linear mode at rest, on the CPU
+//! backend in f64 (`cpu::modes`). A lake whose rest state has a growing static mode leaves rest
+//! from round-off whatever the dt and the damping; one without stays there. The figures explain
+//! a lake case's verdict in seconds: where the mode lives and how many e-folds the run allows it.
+
+use super::{case_scene, Case};
+use crate::cpu::modes::{ModeSearch, RestMode};
+use crate::cpu::CpuBackend;
+use crate::error::Result;
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
+struct Row {
+    case: &'static str,
+    /// The case's run length (s): growth × this is the e-folds the run gives the mode.
+    end: f64,
+    mode: RestMode,
+    wall_s: f64,
+}
+
+pub(super) fn report(lakes: &[Case], out: &Path) -> Result<()> {
+    println!(
+        "\nrest modes (CPU, f64): {:<16} {:>9} {:>10} {:>8} {:>8} {:>9} {:>6}  where",
+        "case", "particles", "λ (1/s²)", "√λ (1/s)", "e-folds", "residual", "wall s"
+    );
+    let mut rows = Vec::new();
+    for case in lakes {
+        let start = Instant::now();
+        let scene = case_scene(case, out)?;
+        let mut b = CpuBackend::new(&scene)?;
+        let mode = b.rest_mode(&ModeSearch::default());
+        let row = Row {
+            case: case.name,
+            end: scene.spec.time.end,
+            mode,
+            wall_s: start.elapsed().as_secs_f64(),
+        };
+        println!(
+            "{:<38} {:>9} {:>10.3e} {:>8.4} {:>8.1} {:>9.1e} {:>6.1}  {}",
+            row.case,
+            row.mode.particles,
+            row.mode.lambda,
+            row.mode.growth_rate,
+            row.mode.growth_rate * row.end,
+            row.mode.residual,
+            row.wall_s,
+            where_text(&row.mode)
+        );
+        rows.push(row);
+    }
+    let mut csv = String::from(
+        "case,particles,lambda,growth_rate,efolds,spectral_radius,residual,iterations,particle,x,y,\
+         share,wall_distance,wall_s\n",
+    );
+    for r in &rows {
+        let m = &r.mode;
+        let _ = writeln!(
+            csv,
+            "{},{},{:e},{:e},{:.3},{:e},{:e},{},{},{:.3},{:.3},{:.4},{:.3},{:.2}",
+            r.case,
+            r.mode.particles,
+            m.lambda,
+            m.growth_rate,
+            m.growth_rate * r.end,
+            m.spectral_radius,
+            m.residual,
+            m.iterations,
+            m.particle,
+            m.position[0],
+            m.position[1],
+            m.share,
+            m.wall_distance,
+            r.wall_s
+        );
+    }
+    crate::report::write_atomic(&out.join("rest_modes.csv"), csv.as_bytes())?;
+    let mut md = String::from(
+        "# Rest modes of the lake cases (CPU backend, f64)\n\n\
+         Near rest the model is ẍ = K x, K = ∂a/∂x. λ is K's rightmost eigenvalue (matrix-free \
+         power iteration on K + σI); λ > 0 is a static mode growing as e^{√λ t} with any dt, which \
+         damping slows but does not stop. e-folds = √λ × the case's run length: a lake at \
+         round-off (1e-13 m/s) passes its speed limits only if that is below about 23. A large \
+         residual means the iteration did not settle on one mode (a cluster of eigenvalues near \
+         the top): λ is then an estimate, not a bound.\n\n\
+         | case | particles | λ (1/s²) | √λ (1/s) | e-folds | residual | iterations | where | wall s |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in &rows {
+        let m = &r.mode;
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.3e} | {:.4} | {:.1} | {:.1e} | {} | {} | {:.1} |",
+            r.case,
+            r.mode.particles,
+            m.lambda,
+            m.growth_rate,
+            m.growth_rate * r.end,
+            m.residual,
+            m.iterations,
+            where_text(m),
+            r.wall_s
+        );
+    }
+    crate::report::write_atomic(&out.join("rest_modes.md"), md.as_bytes())
+}
+
+fn where_text(m: &RestMode) -> String {
+    let wall = if m.wall_distance.is_finite() {
+        format!(", {:.2} m from a wall", m.wall_distance)
+    } else {
+        String::new()
+    };
+    format!(
+        "particle {} at ({:.1}, {:.1}), {:.0} % of the mode{wall}",
+        m.particle,
+        m.position[0],
+        m.position[1],
+        100.0 * m.share
+    )
+}
