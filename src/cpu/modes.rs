@@ -6,7 +6,8 @@
 //! it (ẍ = λx − cẋ grows at about λ/c for large c), so a lake that has one will not stay at rest.
 //! The search is matrix-free: K v is the central difference of the accelerations with every
 //! particle moved by ±ε v, and the rightmost eigenvalue comes from power iteration on K + σI,
-//! σ just above K's spectral radius.
+//! σ just above an estimate of K's spectral radius (the largest |K v| over 40 plain power
+//! iterations; an overestimate only slows the convergence).
 
 use super::CpuBackend;
 use crate::model::rng::uniform;
@@ -39,7 +40,7 @@ pub struct RestMode {
     pub lambda: f64,
     /// e-folding rate without damping, √λ for λ > 0 (1/s); 0 when no mode grows.
     pub growth_rate: f64,
-    /// K's spectral radius (1/s²): the fastest oscillation is √ of it.
+    /// Estimate of K's spectral radius (1/s²): the fastest oscillation is about √ of it.
     pub spectral_radius: f64,
     /// |K v − λ v| / |K v| of the last iterate: small when the mode is an eigenvector.
     pub residual: f64,
