@@ -265,7 +265,11 @@ pub fn cmd_stress(
             .filter(|c| matches!(c.expect, Expect::Rest { .. }))
             .filter(|c| only.is_none_or(|o| c.name.contains(o)))
             .collect();
-        rest_modes::report(&lakes, out)?;
+        if lakes.is_empty() {
+            println!("\n--rest-modes: no lake case among those selected");
+        } else {
+            rest_modes::report(&lakes, out)?;
+        }
     }
     let failed = results.iter().filter(|r| !r.pass).count();
     if failed > 0 {
