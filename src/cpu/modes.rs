@@ -115,11 +115,11 @@ impl CpuBackend {
             v = kv;
         }
         let sigma = 1.05 * radius;
-        let (mut lambda, mut residual, mut iterations) = (0.0, f64::INFINITY, 0);
+        let (mut lambda, mut residual) = (0.0, f64::INFINITY);
+        // λ after each iteration (its length is the iteration count).
         let mut history: Vec<f64> = Vec::new();
-        while iterations < search.max_iterations && !mobile.is_empty() {
+        while history.len() < search.max_iterations && !mobile.is_empty() {
             let kv = apply(self, &v);
-            iterations += 1;
             lambda = dot(&v, &kv);
             let r: Vec<DVec2> = kv.iter().zip(&v).map(|(a, b)| *a - lambda * *b).collect();
             residual = norm(&r) / norm(&kv).max(f64::MIN_POSITIVE);
@@ -159,7 +159,7 @@ impl CpuBackend {
             growth_rate: lambda.max(0.0).sqrt(),
             spectral_radius: radius,
             residual,
-            iterations,
+            iterations: history.len(),
             particle: mobile.get(top).map_or(0, |&i| self.parts.id[i]),
             position: [at.x, at.y],
             share,
