@@ -106,6 +106,10 @@ pub enum Command {
         scene: PathBuf,
         #[command(flatten)]
         scene_args: SceneArgs,
+        /// Also find the most unstable linear mode of the water as placed, taken as a state at
+        /// rest (CPU, f64; seconds for a few thousand particles): whether a lake stays at rest.
+        #[arg(long)]
+        rest_mode: bool,
     },
     /// Attach the dashboard to a run started elsewhere (follows its stats stream and map);
     /// without a terminal, prints its frames as log lines until it ends.

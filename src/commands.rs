@@ -20,7 +20,11 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         None => cmd_run(RunArgs::defaults(), None),
         Some(Command::Run(a)) => cmd_run(a, None),
         Some(Command::Render(r)) => cmd_render(r),
-        Some(Command::Check { scene, scene_args }) => cmd_check(&scene, &scene_args),
+        Some(Command::Check {
+            scene,
+            scene_args,
+            rest_mode,
+        }) => cmd_check(&scene, &scene_args, rest_mode),
         Some(Command::Watch { run_dir }) => cmd_watch(&run_dir),
         Some(Command::Adapters) => cmd_adapters(),
         Some(Command::Bench {
@@ -399,9 +403,9 @@ fn cmd_watch(dir: &Path) -> Result<()> {
     }
 }
 
-fn cmd_check(path: &Path, args: &SceneArgs) -> Result<()> {
+fn cmd_check(path: &Path, args: &SceneArgs, rest_mode: bool) -> Result<()> {
     let scene = load_scene(Some(path), args)?;
-    let backend = CpuBackend::new(&scene)?;
+    let mut backend = CpuBackend::new(&scene)?;
     let plan = Plan::for_scene(&scene, backend.boundary_count());
     let st = backend.stats()?;
     let (dt, _) = backend.stable_dt();
@@ -456,5 +460,17 @@ fn cmd_check(path: &Path, args: &SceneArgs) -> Result<()> {
         n
     );
     print!("{plan}");
+    if rest_mode {
+        let start = std::time::Instant::now();
+        let mode = backend.rest_mode(&crate::cpu::modes::ModeSearch::default());
+        print!(
+            "{}",
+            crate::stress::rest_modes::verdict(
+                &mode,
+                scene.spec.time.end,
+                start.elapsed().as_secs_f64()
+            )
+        );
+    }
     Ok(())
 }

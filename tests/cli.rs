@@ -651,3 +651,36 @@ fn shader_runtime_checks_do_not_change_a_gpu_run() {
     assert_eq!(checked.0, unchecked.0, "stats.jsonl differs");
     assert!(checked.1 == unchecked.1, "depth.bin differs");
 }
+
+/// `check --rest-mode` says whether the water as placed stays at rest: the house pocket (the
+/// smallest lake known to leave rest) has a growing static mode beside a house, the same lake
+/// without houses has none, and a dam break is not a state at rest at all.
+#[test]
+fn check_rest_mode_says_whether_a_lake_stays_at_rest() {
+    let dir = tempfile::tempdir().unwrap();
+    let check = |scene: &Path| {
+        let o = freshet(
+            &["check", scene.to_str().unwrap(), "--rest-mode"],
+            dir.path(),
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let pocket = common::scenes_dir().join("lakes/house_pocket.toml");
+    let out = check(&pocket);
+    assert!(
+        out.contains("the lake leaves rest from round-off") && out.contains("m from a wall"),
+        "{out}"
+    );
+    let text = std::fs::read_to_string(&pocket).unwrap();
+    let open = dir.path().join("open.toml");
+    std::fs::write(&open, &text[..text.find("[[obstacle]]").unwrap()]).unwrap();
+    let out = check(&open);
+    assert!(out.contains("no static mode found"), "{out}");
+    let dam = dir.path().join("dam.toml");
+    let dam_text = text[..text.find("[[water]]").unwrap()].to_string()
+        + "[[water]]\nregion = { rect = [0.0, 0.0, 20.0, 60.0] }\ndepth = 1.0\n";
+    std::fs::write(&dam, dam_text).unwrap();
+    let out = check(&dam);
+    assert!(out.contains("does not start at rest"), "{out}");
+}

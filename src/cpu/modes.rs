@@ -51,6 +51,9 @@ pub struct RestMode {
     pub share: f64,
     /// Distance from that particle to the nearest boundary particle (m; infinite when none).
     pub wall_distance: f64,
+    /// Largest |a| of the state itself (m/s²): near round-off when it is a state at rest, which
+    /// is what the figures above assume.
+    pub rest_acceleration: f64,
 }
 
 impl CpuBackend {
@@ -100,6 +103,14 @@ impl CpuBackend {
                 v.iter_mut().for_each(|d| *d /= n);
             }
         };
+        // The state's own accelerations, with the fully converged density solve.
+        self.rebuild_sheet();
+        self.density_pass();
+        self.forces_pass();
+        let rest_acceleration = mobile
+            .iter()
+            .map(|&i| self.parts.acc[i].length())
+            .fold(0.0, f64::max);
         let mut seed = 0x5EED_u64;
         let mut v: Vec<DVec2> = mobile
             .iter()
@@ -164,6 +175,7 @@ impl CpuBackend {
             position: [at.x, at.y],
             share,
             wall_distance,
+            rest_acceleration,
         }
     }
 }

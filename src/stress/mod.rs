@@ -5,7 +5,7 @@
 //! a bounded neighbour count. Writes `stress.md` and `stress.csv`; fails if any case fails.
 //! With `--rest-modes` it also reports each lake's most unstable linear mode (`rest_modes`).
 
-mod rest_modes;
+pub mod rest_modes;
 
 use crate::backend::{make_backend, Backend, BackendChoice};
 use crate::error::{Error, Result};
