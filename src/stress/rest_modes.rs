@@ -120,30 +120,32 @@ fn where_text(m: &RestMode) -> String {
     )
 }
 
-/// Round-off speed a balanced lake starts from (m/s) and the growth that takes it past the lake
-/// criterion's p99 of 1e-3 m/s: e^23 ≈ 1e10.
+/// The growth that takes a balanced lake from round-off (about 1e-13 m/s) past the lake
+/// criterion's p99 of 1e-3 m/s: ln 1e10 ≈ 23 e-folds.
 const ROUND_OFF_EFOLDS: f64 = 23.0;
+/// Largest |a| (m/s²) of a state taken as at rest; a balanced lake has round-off, about 1e-12.
+const AT_REST: f64 = 1e-6;
 
 /// What `freshet check --rest-mode` prints: the figures and what they mean for a run of `end` s.
 pub fn verdict(m: &RestMode, end: f64, wall_s: f64) -> String {
     let efolds = m.growth_rate * end;
     let mut t = format!(
         "rest mode (CPU, f64, {wall_s:.1} s): λ = {:.3e} 1/s², √λ = {:.4} 1/s, {:.1} e-folds over the {end} s run; \
-         residual {:.1e} after {} iterations; max |a| at rest {:.1e} m/s²\n",
+         residual {:.1e} after {} iterations; max |a| of the state {:.1e} m/s²\n",
         m.lambda, m.growth_rate, efolds, m.residual, m.iterations, m.rest_acceleration
     );
-    let at_rest = m.rest_acceleration < 1e-6;
+    let at_rest = m.rest_acceleration < AT_REST;
     let _ = writeln!(
         t,
         "  {}",
         if !at_rest {
-            "the water does not start at rest (max |a| above 1e-6 m/s²): λ is the initial state's stiffness, not a lake's stability".to_string()
+            format!("the water does not start at rest (max |a| above {AT_REST:e} m/s²): λ is the initial state's stiffness, not a lake's stability")
         } else if m.particles == 0 {
             "no water on the sheet".to_string()
         } else if efolds < 1.0 {
             "no static mode found that grows by more than e over the run: the lake stays at rest to first order".to_string()
         } else if efolds < ROUND_OFF_EFOLDS {
-            format!("a static mode grows by e^{efolds:.1} over the run: round-off stays below 1e-3 m/s, a longer run would not")
+            format!("a static mode grows by e^{efolds:.1} over the run: round-off stays below 1e-3 m/s in this run, a longer one may not")
         } else {
             format!("a static mode grows by e^{efolds:.1} over the run: the lake leaves rest from round-off")
         }
