@@ -12,7 +12,7 @@
 override KERNEL: u32 = 1u;       // 0 paper (poly6 / spiky), 1 Wendland C2
 override SMOOTHING: u32 = 2u;    // 0 fixed, 1 paper (eq 10), 2 newton
 override PRESSURE: u32 = 0u;     // 0 swe, 1 gas
-override BED: u32 = 0u;          // 0 analytic, 1 balanced
+override BED: u32 = 0u;          // 0 analytic, 1 balanced, 2 pairwise
 override VISCOSITY: u32 = 2u;    // 0 none, 1 paper, 2 artificial, 3 lax_friedrichs
 override BOUNDARY: bool = false; // static boundary particles exist
 override RESTRAINT: bool = false;
@@ -195,7 +195,8 @@ struct Control {
 // loops. A texel fetch at a per-invocation index is a vector gather on lavapipe, where a
 // storage-buffer load at one is a loop over the lanes (4× the cost per candidate), and it goes
 // through the texture cache on a GPU. The sort's reorder writes (x, y, m, -) for density;
-// forces_views, after density, writes (x, y, m, h) and (vx, vy, ρ, η or Ω) for the pair loop.
+// forces_views, after density, writes (x, y, m, h) and (vx, vy, ρ, η or Ω) for the pair loop, and
+// with the balanced bed and boundary particles 1 / (1 − Σ V_k W) into the first view's w.
 // Slot s is texel (s % NB_WIDTH, s / NB_WIDTH).
 @group(0) @binding(24) var nb_pos: texture_2d<f32>;
 @group(0) @binding(25) var nb_pm: texture_2d<f32>;
@@ -549,6 +550,24 @@ fn cols_span(a0: i32, b0: i32, cy: i32) -> vec2<u32> {
     let row = u32(cy) * sgrid.nx;
     let first = textureLoad(cell_view, nb_texel(row + u32(a)), 0).x;
     return vec2<u32>(first, textureLoad(cell_view, nb_texel(row + u32(b) + 1u), 0).x);
+}
+
+// (Σ V_k W, Σ V_k ∂W/∂h) over boundary particles: the density pass's, and forces_views' fill
+// 1 − Σ V_k W at the final h, bit for bit the density's.
+fn boundary_sums(x: vec2<f32>, h: f32) -> vec2<f32> {
+    var s = vec2<f32>(0.0);
+    let kc = support(h);
+    for (var dy = -1; dy <= 1; dy++) {
+        let span = bnd_span(x, dy);
+        for (var k = span.x; k < span.y; k++) {
+            let b = bnd(k);
+            let r = distance(x, b.xy);
+            if (r < h) {
+                s += b.z * w_dwdh(r, kc);
+            }
+        }
+    }
+    return s;
 }
 
 // The same for the static boundary-particle grid.

@@ -35,23 +35,6 @@ fn sums(x: vec2<f32>, h: f32) -> vec4<f32> {
     return s;
 }
 
-// (Σ V_k W, Σ V_k ∂W/∂h) over boundary particles.
-fn boundary_sums(x: vec2<f32>, h: f32) -> vec2<f32> {
-    var s = vec2<f32>(0.0);
-    let kc = support(h);
-    for (var dy = -1; dy <= 1; dy++) {
-        let span = bnd_span(x, dy);
-        for (var k = span.x; k < span.y; k++) {
-            let b = bnd(k);
-            let r = distance(x, b.xy);
-            if (r < h) {
-                s += b.z * w_dwdh(r, kc);
-            }
-        }
-    }
-    return s;
-}
-
 // ρ(h) and ∂ρ/∂h, boundaries included.
 fn rho_of_h(x: vec2<f32>, h: f32) -> vec2<f32> {
     if (COUNT) {

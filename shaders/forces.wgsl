@@ -1,5 +1,6 @@
 // Accelerations (docs/architecture.md §4), the twin of src/cpu/forces.rs: pressure (swe with the grad-h
-// factor Ω, balanced surface gradient, or the paper's gas law), the bed slope, dissipation
+// factor Ω, the balanced surface gradient with its wall term, the pairwise one, or the paper's gas
+// law), the bed slope, dissipation
 // (paper, artificial, Lax–Friedrichs) and boundary particles. Neighbours across a closed edge
 // are mirror images: the pair term is evaluated for the reflected particle i and reflected back.
 // For falling water this pass instead measures the sheet depth under it (for joining).
@@ -31,11 +32,21 @@ fn forces_views(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     let c = cell_index(p.xy);
     textureStore(cell_view_out, nb_texel(c), vec4<u32>(cell_start[c], atomicLoad(&cells[c]), 0u, 0u));
     var w = m.w;
-    if (PRESSURE == 0u && BED == 1u) {
+    if (PRESSURE == 0u && BED >= 1u) {
         w = height_at(p.xy) + m.y / prm.water_density;
     }
     textureStore(nb_vr_out, nb_texel(i), vec4<f32>(p.zw, m.y, w));
+    // The balanced surface gradient weighs each neighbour l by 1 / f_l, f_l = 1 − Σ V_k W at
+    // its final h (the density's, bit for bit): into the free slot of the density's view, which
+    // the density pass has finished reading.
+    if (WALLED) {
+        let fill = max(1.0 - boundary_sums(p.xy, m.z).x, 0.25);
+        textureStore(nb_pos_out, nb_texel(i), vec4<f32>(p.xy, m.x, 1.0 / fill));
+    }
 }
+
+// The balanced bed next to boundary particles (WallTerm in src/cpu/forces.rs).
+override WALLED: bool = PRESSURE == 0u && BED == 1u && BOUNDARY;
 
 // The census of one particle's pair loop (COUNT only).
 var<private> visited: u32;
@@ -66,6 +77,20 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     let bed_i = bed_sample(pi);
     let eta_i = bed_i.x + ri / rw;
     var a = vec2<f32>(0.0, 0.0);
+    // The wall term's sums (WallTerm in src/cpu/forces.rs), for a particle whose kernel reaches
+    // a boundary particle: (Σ V W (η_l − η_i), Σ V W d_l, Σ V W), Σ V W (x_l − x_i),
+    // Σ V (η_l − η_i) ∇W, Σ V |∇W| r, Σ V ∇W / f_l and Σ m ∇W.
+    var inv_fill_i = 1.0;
+    if (WALLED) {
+        inv_fill_i = textureLoad(nb_pos, nb_texel(i), 0).w;
+    }
+    let walled = inv_fill_i > 1.0;
+    var level = vec3<f32>(0.0);
+    var offset = vec2<f32>(0.0);
+    var gradient = vec2<f32>(0.0);
+    var spread = 0.0;
+    var volumes = vec2<f32>(0.0);
+    var mass = vec2<f32>(0.0);
     // Across a closed edge the pair term is computed for particle i reflected (row.q, row.s vi)
     // and reflected back (row.s ·).
     // A pair interacts within max(h_i, h_j): within this step's largest h (the density pass
@@ -75,6 +100,10 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
         let row = pair_row(pi, hi, k, reach);
         let vq = row.s * vi;
         var b = vec2<f32>(0.0, 0.0);
+        var row_offset = vec2<f32>(0.0);
+        var row_gradient = vec2<f32>(0.0);
+        var row_volumes = vec2<f32>(0.0);
+        var row_mass = vec2<f32>(0.0);
         if (COUNT) {
             visited += row.span.y - row.span.x;
         }
@@ -101,10 +130,26 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
             let gj = grad_factor(r, hj) * x;
             if (PRESSURE == 1u) {
                 b -= mj * (gas_p(ri) + gas_p(rj)) / (2.0 * rj * ri) * gi;
-            } else if (BED == 1u) {
-                // A mirror image carries its source's bed (the CPU's ghost particle): η_j is
-                // forces_views', at j's own position.
-                b -= g * (mj / rj) * (vr.w - eta_i) * gi;
+            } else if (BED >= 1u) {
+                // A mirror image carries its source's bed and fill (the CPU's ghost particle):
+                // η_j and 1/f_j are forces_views', at j's own position. Away from walls
+                // 1/f_j = 1 and the term is the pairwise form's, bit for bit.
+                var inv_fill = 1.0;
+                if (WALLED) {
+                    inv_fill = textureLoad(nb_pos, nb_texel(j), 0).w;
+                }
+                let deta = vr.w - eta_i;
+                b -= g * (mj / rj) * inv_fill * deta * gi;
+                if (walled && r < hi) {
+                    let v = mj / rj;
+                    let vw = v * kernel_w(r, hi);
+                    level += vec3<f32>(vw * deta, vw * rj / rw, vw);
+                    row_offset -= vw * x;
+                    row_gradient += v * deta * gi;
+                    spread += v * abs(dot(gi, x));
+                    row_volumes += v * inv_fill * gi;
+                    row_mass += mj * gi;
+                }
             } else {
                 b -= g / (2.0 * rw) * mj * (gi / oi + gj / vr.w);
             }
@@ -128,12 +173,49 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
             }
         }
         a += row.s * b;
+        if (WALLED) {
+            offset += row.s * row_offset;
+            gradient += row.s * row_gradient;
+            volumes += row.s * row_volumes;
+            mass += row.s * row_mass;
+        }
+    }
+    if (WALLED && walled && level.z > 0.0 && spread >= 0.5) {
+        // g δ (Σ V ∇W / f_l + ∂η_i/∂x_i / d_w): δ the neighbours' Shepard level taken back to
+        // x_i along the surface gradient (normalised by the part of the kernel that holds water,
+        // by no less than half; no wall term below a quarter), the self weight floored at
+        // max(d_i, d̄_i, h_i |∇H|).
+        let slope_s = gradient / max(0.5 * spread, 0.5);
+        let delta = (level.x - dot(slope_s, offset)) / level.z;
+        let slope = bed_i.yz;
+        let d_w = max(max(ri / rw, level.y / level.z), hi * length(slope));
+        // Where the fill is floored (1/f = 4), ρ_i no longer follows the wall.
+        var walls = vec2<f32>(0.0);
+        if (inv_fill_i < 4.0) {
+            walls = wall_gradient(pi, hi);
+        }
+        let own = (mass + ri * walls) * inv_fill_i / (rw * oi) + slope;
+        a += g * delta * (volumes + own / d_w);
     }
     ax[i] = vec4<f32>(a, ax[i].zw);
     if (COUNT) {
         atomicAdd(&ctl.census[3], visited);
         atomicAdd(&ctl.census[4], accepted);
     }
+}
+
+// Σ V_k ∇W(x − x_k, h) over boundary particles: the wall's part of ∂ρ_i/∂x_i.
+fn wall_gradient(x: vec2<f32>, h: f32) -> vec2<f32> {
+    var s = vec2<f32>(0.0);
+    for (var dy = -1; dy <= 1; dy++) {
+        let span = bnd_span(x, dy);
+        for (var k = span.x; k < span.y; k++) {
+            let bp = bnd(k);
+            let d = x - bp.xy;
+            s += bp.z * grad_factor(length(d), h) * d;
+        }
+    }
+    return s;
 }
 
 // Row k of the pair search around x for a particle of support hi: the row clipped to the disc
@@ -182,7 +264,7 @@ fn forces_walls(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
                     a -= prm.gas_rho0 * v * gas_p(mi.y) / (mi.y * mi.y) * gi;
                 } else if (BED == 0u) {
                     // Mirror of particle i itself: mass ρ_i V_k, density ρ_i. In the
-                    // surface-gradient form the mirror's η is η_i and its term is zero.
+                    // surface-gradient forms the mirror's η is η_i and its term is zero.
                     a -= prm.gravity / prm.water_density * mi.y * v * gi / mi.w;
                 }
                 let vx = dot(me.zw, x);

@@ -653,23 +653,30 @@ fn shader_runtime_checks_do_not_change_a_gpu_run() {
 }
 
 /// `check --rest-mode` says whether the water as placed stays at rest: the house pocket (the
-/// smallest lake known to leave rest) has a growing static mode beside a house, the same lake
-/// without houses has none, and a dam break is not a state at rest at all.
+/// smallest lake known to leave rest with the pairwise surface gradient) has a growing static
+/// mode beside a house, with the balanced gradient none that matters, without houses none, and
+/// a dam break is not a state at rest at all.
 #[test]
 fn check_rest_mode_says_whether_a_lake_stays_at_rest() {
     let dir = tempfile::tempdir().unwrap();
-    let check = |scene: &Path| {
-        let o = freshet(
-            &["check", scene.to_str().unwrap(), "--rest-mode"],
-            dir.path(),
-        );
+    let check_with = |scene: &Path, set: &[&str]| {
+        let mut args = vec!["check", scene.to_str().unwrap(), "--rest-mode"];
+        args.extend(set);
+        let o = freshet(&args, dir.path());
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         String::from_utf8_lossy(&o.stdout).into_owned()
     };
+    let check = |scene: &Path| check_with(scene, &[]);
     let pocket = common::scenes_dir().join("lakes/house_pocket.toml");
     let out = check(&pocket);
     assert!(
         out.contains("the lake leaves rest from round-off") && out.contains("m from a wall"),
+        "{out}"
+    );
+    // The balanced gradient's wall term: no mode that leaves rest within the run.
+    let out = check_with(&pocket, &["--set", "model.bed=balanced"]);
+    assert!(
+        out.contains("no static mode found") || out.contains("round-off stays below 1e-3 m/s"),
         "{out}"
     );
     let text = std::fs::read_to_string(&pocket).unwrap();

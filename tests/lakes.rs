@@ -112,18 +112,36 @@ files = "data:merewether/houses/*.csv"
 /// The rest-mode finder (`cpu::modes`) predicts what the run does: a lake whose rest state has a
 /// static mode (λ > 0) leaves rest at a rate no faster than √λ (damping only slows it) and not
 /// much slower; one without stays at round-off. The analysis leaves the state as it found it.
+/// The pairwise surface gradient has such a mode beside Merewether's houses; the balanced one,
+/// with its wall term, has none (docs/architecture.md §4.5).
 #[test]
 fn the_rest_mode_predicts_how_the_merewether_lake_with_houses_leaves_rest() {
     let Some(_) = common::data_dir() else { return };
+    let pairwise = rest_mode_against_run("[model]\nbed = \"pairwise\"\n");
+    assert!(
+        pairwise > 1e-4,
+        "the pairwise form's wall mode is gone: λ = {pairwise}"
+    );
+    let balanced = rest_mode_against_run("");
+    assert!(
+        balanced <= 1e-4,
+        "the balanced form has a wall mode: λ = {balanced}"
+    );
+}
+
+/// Finds the Merewether lake's rest mode with `extra` appended to the scene, checks the run
+/// against it (above) and returns λ.
+fn rest_mode_against_run(extra: &str) -> f64 {
     let here = std::path::Path::new(".");
-    let s = Scene::from_text(MEREWETHER_HOUSES, "mw.toml", "mw", here, &[]).unwrap();
+    let text = format!("{MEREWETHER_HOUSES}{extra}");
+    let s = Scene::from_text(&text, "mw.toml", "mw", here, &[]).unwrap();
     let mut b = CpuBackend::new(&s).unwrap();
     let before = b.snapshot().unwrap();
     let mode = b.rest_mode(&freshet::cpu::modes::ModeSearch::default());
     let after = b.snapshot().unwrap();
     let same = before.pos == after.pos && before.h == after.h && before.rho == after.rho;
     assert!(same, "the analysis changed the state");
-    assert!(mode.residual < 0.05 || mode.lambda <= 0.0, "{mode:?}");
+    assert!(mode.residual < 0.05 || mode.lambda <= 1e-4, "{mode:?}");
     let speed_at = |b: &mut CpuBackend, t: f64| {
         b.advance_to(t).unwrap();
         b.stats().unwrap().max_speed
@@ -143,4 +161,5 @@ fn the_rest_mode_predicts_how_the_merewether_lake_with_houses_leaves_rest() {
             "no growing mode ({mode:?}) yet {v2:.2e} m/s at 180 s"
         );
     }
+    mode.lambda
 }

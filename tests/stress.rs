@@ -64,14 +64,16 @@ fn a_failing_case_fails_the_command_and_says_why() {
 }
 
 /// The cases that pass today keep passing on every backend (a regression guard; the failing
-/// ones, lake_merewether, deep_beside_shallow and jet_into_wall, are issue 8's open work, and
-/// the pit takes two minutes, so `freshet stress` itself is not in CI).
+/// ones, deep_beside_shallow and jet_into_wall, are issue 8's open work, and the pit takes two
+/// minutes, so `freshet stress` itself is not in CI). lake_merewether passes since the balanced
+/// bed's wall term (docs/architecture.md §4.5).
 #[test]
 fn the_cases_that_pass_keep_passing() {
     let Some(_) = common::data_dir() else { return };
     for case in [
         "lake_zurich",
         "lake_jacksboro",
+        "lake_merewether",
         "thin_film",
         "corners",
         "dam_break_zurich",

@@ -17,6 +17,9 @@ pub struct DensityOut {
     pub h: f64,
     /// Grad-h factor Ω = 1 + (h / 2ρ) ∂ρ/∂h (1 when h does not follow ρ).
     pub omega: f64,
+    /// The part of the kernel that is water, 1 − Σ_k V_k W(x_ik, h_i) (floored as the density
+    /// is): the balanced surface gradient weighs each neighbour by its inverse.
+    pub fill: f64,
 }
 
 /// Sums Σ m_j W, Σ m_j ∂W/∂h over the sheet and Σ V_k W, Σ V_k ∂W/∂h over boundaries.
@@ -43,13 +46,13 @@ fn sums(p: DVec2, h: f64, k: KernelKind, sheet: &Sheet, bnd: &Boundary) -> (f64,
     (rf, drf, sb, dsb)
 }
 
-/// ρ(h) and ∂ρ/∂h, boundaries included.
+/// ρ(h), ∂ρ/∂h and the fill 1 − Σ V_k W, boundaries included.
 #[inline]
-fn rho_of_h(p: DVec2, h: f64, prm: &SimParams, sheet: &Sheet, bnd: &Boundary) -> (f64, f64) {
+fn rho_of_h(p: DVec2, h: f64, prm: &SimParams, sheet: &Sheet, bnd: &Boundary) -> (f64, f64, f64) {
     let (rf, drf, sb, dsb) = sums(p, h, prm.kernel_kind(), sheet, bnd);
     if prm.pressure() == Pressure::Gas {
         let r0 = prm.gas_rho0 as f64;
-        return (rf + r0 * sb, drf + r0 * dsb);
+        return (rf + r0 * sb, drf + r0 * dsb, 1.0);
     }
     let den = (1.0 - sb).max(0.25);
     let rho = rf / den;
@@ -58,7 +61,7 @@ fn rho_of_h(p: DVec2, h: f64, prm: &SimParams, sheet: &Sheet, bnd: &Boundary) ->
     } else {
         drf / den
     };
-    (rho, drho)
+    (rho, drho, den)
 }
 
 /// What the density pass knows of particle i before it runs.
@@ -91,18 +94,22 @@ pub fn density(q: &Query, prm: &SimParams, sheet: &Sheet, bnd: &Boundary) -> Den
     match prm.smoothing() {
         Smoothing::Fixed => {
             let h = (prm.h0 as f64).min(h_cap);
+            let (rho, _, fill) = rho_of_h(p, h, prm, sheet, bnd);
             DensityOut {
-                rho: rho_of_h(p, h, prm, sheet, bnd).0,
+                rho,
                 h,
                 omega: 1.0,
+                fill,
             }
         }
         Smoothing::Paper => {
             let h = (h0_rho0 / rho_prev.max(1e-12)).sqrt().clamp(h_min, h_max);
+            let (rho, _, fill) = rho_of_h(p, h, prm, sheet, bnd);
             DensityOut {
-                rho: rho_of_h(p, h, prm, sheet, bnd).0,
+                rho,
                 h,
                 omega: 1.0,
+                fill,
             }
         }
         Smoothing::Newton => {
@@ -110,7 +117,7 @@ pub fn density(q: &Query, prm: &SimParams, sheet: &Sheet, bnd: &Boundary) -> Den
             let target = |h: f64| h0_rho0 / (h * h);
             let mut h = h_prev.clamp(h_min, h_max);
             let tol = prm.newton_tol as f64;
-            let (mut rho, mut drho) = rho_of_h(p, h, prm, sheet, bnd);
+            let (mut rho, mut drho, mut fill) = rho_of_h(p, h, prm, sheet, bnd);
             for _ in 0..prm.newton_iters.max(1) {
                 let f = rho - target(h);
                 let df = drho + 2.0 * target(h) / h;
@@ -119,7 +126,7 @@ pub fn density(q: &Query, prm: &SimParams, sheet: &Sheet, bnd: &Boundary) -> Den
                 hn = hn.clamp(0.5 * h, 1.5 * h).clamp(h_min, h_max);
                 let done = ((hn - h) / h).abs() < tol;
                 h = hn;
-                (rho, drho) = rho_of_h(p, h, prm, sheet, bnd);
+                (rho, drho, fill) = rho_of_h(p, h, prm, sheet, bnd);
                 if done {
                     break;
                 }
@@ -130,7 +137,12 @@ pub fn density(q: &Query, prm: &SimParams, sheet: &Sheet, bnd: &Boundary) -> Den
             } else {
                 (1.0 + h / (2.0 * rho) * drho).max(0.1)
             };
-            DensityOut { rho, h, omega }
+            DensityOut {
+                rho,
+                h,
+                omega,
+                fill,
+            }
         }
     }
 }

@@ -45,6 +45,10 @@ pub fn acceleration(
     let eta_i = bed_h + ri / rw;
     let gas_p = |rho: f64| prm.gas_k as f64 * (rho - prm.gas_rho0 as f64);
     let mut a = DVec2::ZERO;
+    // Only a particle whose kernel reaches a boundary particle takes the wall term.
+    let fill_i = sheet.fill[me.sheet_index];
+    let walled = bed == Bed::Balanced && fill_i < 1.0;
+    let mut wall = WallTerm::default();
     sheet.grid.for_each_near(pi, |kk| {
         if kk == me.sheet_index {
             return;
@@ -65,10 +69,28 @@ pub fn acceleration(
             (Pressure::Swe, Bed::Analytic) => {
                 a -= g / (2.0 * rw) * mj * (gi / oi + gj / oj);
             }
-            (Pressure::Swe, Bed::Balanced) => {
-                // A mirror ghost carries its source's bed: the image of the whole state.
+            (Pressure::Swe, Bed::Balanced | Bed::Pairwise) => {
+                // A mirror ghost carries its source's bed (and fill): the image of the whole
+                // state. Away from walls f_j = 1 and the term is the pairwise form's, bit for bit.
                 let eta_j = sheet.bed[kk] + rj / rw;
-                a -= g * (mj / rj) * (eta_j - eta_i) * gi;
+                let fill_j = if bed == Bed::Balanced {
+                    sheet.fill[kk]
+                } else {
+                    1.0
+                };
+                a -= g * (mj / rj) / fill_j * (eta_j - eta_i) * gi;
+                if walled && r < hi {
+                    wall.add_pair(
+                        x,
+                        mj / rj,
+                        mj,
+                        rj / rw,
+                        fill_j,
+                        eta_j - eta_i,
+                        k.w(r, hi),
+                        gi,
+                    );
+                }
             }
             (Pressure::Gas, _) => {
                 a -= mj * (gas_p(ri) + gas_p(rj)) / (2.0 * rj * ri) * gi;
@@ -108,8 +130,12 @@ pub fn acceleration(
             match (pressure, bed) {
                 // Mirror of particle i itself: mass ρ_i V_k, density ρ_i (see density.rs). In
                 // the surface-gradient form the mirror's η is η_i: its term is zero, and the wall
-                // acts through the density it adds.
-                (Pressure::Swe, Bed::Balanced) => {}
+                // acts through the density it adds (and, balanced, through i's own term).
+                (Pressure::Swe, Bed::Balanced | Bed::Pairwise) => {
+                    if walled {
+                        wall.walls += v * gi;
+                    }
+                }
                 (Pressure::Swe, Bed::Analytic) => a -= g / rw * ri * v * gi / oi,
                 // Paper eq 17 with Ψ_k = ρ0 V_k.
                 (Pressure::Gas, _) => a -= prm.gas_rho0 as f64 * v * gas_p(ri) / (ri * ri) * gi,
@@ -126,7 +152,83 @@ pub fn acceleration(
     if bed == Bed::Analytic || pressure == Pressure::Gas {
         a -= g * bed_grad;
     }
+    if walled && pressure == Pressure::Swe {
+        a += wall.acceleration(me, prm, fill_i, bed_grad);
+    }
     a
+}
+
+/// i's own term of the balanced surface gradient next to walls (docs/architecture.md §4.5).
+///
+/// The pair sum −g Σ_l V_l (η_l − η_i) ∇W_il / f_l (f_l = 1 − B_l) equals the adjoint of the
+/// density map, −g Σ_l V_l (η_l − η̂_i) ∇W_il / f_l − g (η_i − η̂_i)/d_w ∂η_i/∂x_i, except for
+/// i's own term: this adds g δ (Σ_l V_l ∇W_il / f_l + ∂η_i/∂x_i / d_w), δ = η̂_i − η_i. With it
+/// the linearisation at rest is symmetric next to boundary particles, where the pairwise form's
+/// is not. η̂_i is the Shepard mean of the neighbours' levels taken back to x_i along the SPH
+/// surface gradient (the plain mean is biased wherever the surface slopes), and every level is
+/// taken relative to η_i, so all of it is exactly zero on a flat surface.
+#[derive(Default)]
+struct WallTerm {
+    /// Σ_l V_l W_il (η_l − η_i), Σ V W d_l, Σ V W and Σ V W (x_l − x_i): the Shepard means.
+    level: f64,
+    depth: f64,
+    weight: f64,
+    offset: DVec2,
+    /// Σ_l V_l (η_l − η_i) ∇W_il and Σ_l V_l |∇W_il| r_il: the surface gradient and twice the
+    /// part of the kernel the water fills (2 inside the water), which normalises it and below
+    /// ½ turns the term off.
+    gradient: DVec2,
+    spread: f64,
+    /// Σ_l V_l ∇W_il / f_l.
+    volumes: DVec2,
+    /// Σ_l m_l ∇W_il and Σ_k V_k ∇W_ik: ∂ρ_i/∂x_i's water and wall parts.
+    mass: DVec2,
+    walls: DVec2,
+}
+
+impl WallTerm {
+    /// Neighbour l at x_i − x_l = `x` (closer than h_i), of volume V_l = m_l/ρ_l, mass, depth
+    /// and fill, level relative to η_i, W_il and ∇W_il.
+    #[allow(clippy::too_many_arguments)]
+    fn add_pair(&mut self, x: DVec2, v: f64, m: f64, d: f64, f: f64, deta: f64, w: f64, gw: DVec2) {
+        let vw = v * w;
+        self.level += vw * deta;
+        self.depth += vw * d;
+        self.weight += vw;
+        self.offset -= vw * x;
+        self.gradient += v * deta * gw;
+        self.spread += v * gw.dot(x).abs();
+        self.volumes += v / f * gw;
+        self.mass += m * gw;
+    }
+
+    /// g δ (Σ_l V_l ∇W_il / f_l + ∂η_i/∂x_i / d_w) with ∂η_i/∂x_i = (Σ m_l ∇W_il + ρ_i Σ V_k
+    /// ∇W_ik)/(ρw Ω_i f_i) + ∇H, the weight floored at d_w = max(d_i, d̄_i, h_i |∇H|) (1/d_i
+    /// alone is stiff in thin water on slopes).
+    fn acceleration(&self, me: &Me, prm: &SimParams, fill_i: f64, bed_grad: DVec2) -> DVec2 {
+        // Less than a quarter of a kernel of water: its surface gradient would be noise (and a
+        // lone particle's density solve is degenerate, ρh² the same at every h, so f32 and f64
+        // may settle it at different h). No wall term.
+        if self.weight <= 0.0 || self.spread < 0.5 {
+            return DVec2::ZERO;
+        }
+        let g = prm.gravity as f64;
+        let rw = prm.water_density as f64;
+        // The surface gradient, normalised by the part of the kernel that holds water (by no
+        // less than half).
+        let slope = self.gradient / (0.5 * self.spread).max(0.5);
+        let delta = (self.level - slope.dot(self.offset)) / self.weight;
+        let depth_bar = self.depth / self.weight;
+        let d_w = (me.rho / rw).max(depth_bar).max(me.h * bed_grad.length());
+        // Where the fill is floored (density.rs), ρ_i no longer follows the wall.
+        let walls = if fill_i > 0.25 {
+            self.walls
+        } else {
+            DVec2::ZERO
+        };
+        let own = (self.mass + me.rho * walls) / (rw * me.omega * fill_i) + bed_grad;
+        g * delta * (self.volumes + own / d_w)
+    }
 }
 
 #[inline]

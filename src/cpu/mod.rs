@@ -37,6 +37,8 @@ pub struct Sheet {
     pub rho: Vec<f64>,
     pub h: Vec<f64>,
     pub omega: Vec<f64>,
+    /// 1 − Σ_k V_k W of each entry (a ghost's is its source's), from the density pass.
+    pub fill: Vec<f64>,
     /// Bed height under the real particle each entry copies (a ghost's is its source's); empty
     /// unless the bed is balanced.
     pub bed: Vec<f64>,
@@ -231,7 +233,7 @@ impl CpuBackend {
         }
         s.mass = s.src.iter().map(|&j| self.parts.mass[j as usize]).collect();
         // Only the surface-gradient form reads the bed per pair (the analytic one samples it once).
-        if prm.bed() == crate::model::params::Bed::Balanced {
+        if prm.bed().is_surface_gradient() {
             let beds: Vec<f64> = self
                 .parts
                 .pos
@@ -298,12 +300,15 @@ impl CpuBackend {
                 }
             })
             .collect();
+        let mut fill = vec![1.0; self.parts.pos.len()];
         for (k, d) in out.into_iter().enumerate() {
             let i = self.sheet.src[k] as usize;
             self.parts.rho[i] = d.rho;
             self.parts.h[i] = d.h;
             self.parts.omega[i] = d.omega;
+            fill[i] = d.fill;
         }
+        self.sheet.fill = self.sheet.src.iter().map(|&j| fill[j as usize]).collect();
         self.copy_to_ghosts();
     }
 
@@ -551,6 +556,7 @@ fn empty_sheet(prm: &SimParams) -> Sheet {
         rho: vec![],
         h: vec![],
         omega: vec![],
+        fill: vec![],
         bed: vec![],
         src: vec![],
         flip: vec![],

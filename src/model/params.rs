@@ -37,11 +37,24 @@ pub enum Pressure {
 pub enum Bed {
     /// −g ∇H(x_i) from the bilinear heightfield (the paper). Not well balanced.
     Analytic,
-    /// Pressure and bed together as the surface gradient −g Σ_j V_j (η_j − η_i) ∇W_ij: exactly
-    /// zero for a flat surface whatever the bed and the particle arrangement (well balanced), at
-    /// the price of exact momentum conservation. The default: lakes stay at rest on any bed.
+    /// Pressure and bed together as the surface gradient −g Σ_j V_j (η_j − η_i) ∇W_ij / (1 − B_j):
+    /// exactly zero for a flat surface whatever the bed and the particle arrangement (well
+    /// balanced), at the price of exact momentum conservation. Next to boundary particles
+    /// (B_i > 0) it adds i's own term of the surface gradient taken as the adjoint of the density
+    /// map (docs/architecture.md §4.5), which keeps lakes among houses at rest. The default.
     #[default]
     Balanced,
+    /// `balanced` without its treatment next to walls: the pair sum alone, walls acting only
+    /// through the density. Its linearisation at rest is not symmetric next to boundary
+    /// particles, and lakes among houses leave rest from round-off (§4.5); kept to reproduce it.
+    Pairwise,
+}
+
+impl Bed {
+    /// Pressure and bed in one surface gradient (a level η per pair), rather than −g ∇H.
+    pub fn is_surface_gradient(self) -> bool {
+        self != Bed::Analytic
+    }
 }
 
 /// Dissipation.
@@ -128,10 +141,10 @@ impl SimParams {
         }
     }
     pub fn bed(&self) -> Bed {
-        if self.bed == 0 {
-            Bed::Analytic
-        } else {
-            Bed::Balanced
+        match self.bed {
+            0 => Bed::Analytic,
+            1 => Bed::Balanced,
+            _ => Bed::Pairwise,
         }
     }
     pub fn viscosity(&self) -> Viscosity {

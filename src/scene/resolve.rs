@@ -343,7 +343,7 @@ pub(super) fn resolve(spec: SceneSpec, name: String, base: &Path, ctx: &Ctx) -> 
 fn seen_bed(terrain: Heightfield, spec: &SceneSpec) -> Heightfield {
     let m = &spec.model;
     let factor = m.bed_smoothing.unwrap_or(match m.bed {
-        Bed::Balanced => 1.0,
+        Bed::Balanced | Bed::Pairwise => 1.0,
         Bed::Analytic => 0.0,
     });
     let radius = factor * spec.particles.h_factor * spec.particles.spacing;
