@@ -8,8 +8,8 @@
 //!   neighbour reads all hit the cache.
 //! - **gathered**: the neighbour reads the census counts, one 16-byte texel of a neighbour view
 //!   per fetch (density: (x, y, m) per candidate visited, for each evaluation of ρ(h); forces:
-//!   (x, y, m, h) per candidate, (vx, vy, ρ, Ω) per accepted). This is the extra traffic if none
-//!   of them hit the cache.
+//!   (x, y, m, h) per candidate, (vx, vy, ρ, Ω) per accepted, and 1/(1 − B) per accepted with
+//!   the balanced bed's wall term). This is the extra traffic if none of them hit the cache.
 
 use crate::gpu::bindings;
 use crate::gpu::resident::per_particle_bytes;
@@ -89,7 +89,10 @@ pub fn traffic(census: &Census) -> Vec<PassTraffic> {
                 .sum();
             let gathered = match pass {
                 "density" => census.density_evaluations * 16.0 * census.density_visited,
-                "forces" => 16.0 * (census.forces_visited + census.forces_accepted),
+                "forces" => {
+                    16.0 * (census.forces_visited
+                        + census.forces_texels_accepted * census.forces_accepted)
+                }
                 _ => 0.0,
             };
             PassTraffic {
@@ -114,12 +117,20 @@ mod tests {
             density_accepted: 20.0,
             forces_visited: 50.0,
             forces_accepted: 25.0,
+            forces_texels_accepted: 1.0,
         };
         let t = traffic(&census);
         let density = t.iter().find(|p| p.pass == "density").unwrap();
         assert_eq!(density.gathered_bytes, 3.0 * 16.0 * 40.0);
         let forces = t.iter().find(|p| p.pass == "forces").unwrap();
         assert_eq!(forces.gathered_bytes, 16.0 * (50.0 + 25.0));
+        // The wall term reads each accepted neighbour's 1/(1 − B) as well.
+        let walled = traffic(&Census {
+            forces_texels_accepted: 2.0,
+            ..census.clone()
+        });
+        let forces = walled.iter().find(|p| p.pass == "forces").unwrap();
+        assert_eq!(forces.gathered_bytes, 16.0 * (50.0 + 2.0 * 25.0));
         // density binds positions, masses and accelerations (16 bytes each per particle); its
         // neighbour reads are gathers.
         assert_eq!(density.streamed_bytes, 48.0);

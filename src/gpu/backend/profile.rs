@@ -27,6 +27,9 @@ pub struct Census {
     /// Candidates visited and accepted by the pair loop, per particle.
     pub forces_visited: f64,
     pub forces_accepted: f64,
+    /// Neighbour-view texels the pair loop reads per accepted candidate beyond the one every
+    /// candidate costs: (vx, vy, ρ, η), and with the balanced bed's wall term 1/f_l as well.
+    pub forces_texels_accepted: f64,
 }
 
 type Rec<'a> = Box<dyn Fn(&mut wgpu::ComputePass) + 'a>;
@@ -189,6 +192,19 @@ impl GpuBackend {
             density_accepted: w[2] as f64 / evals,
             forces_visited: w[3] as f64 / sheet,
             forces_accepted: w[4] as f64 / sheet,
+            forces_texels_accepted: if self.wall_term() { 2.0 } else { 1.0 },
         })
+    }
+
+    /// Whether the scene's pipelines hold the balanced bed's wall term (`WALLED` in
+    /// forces.wgsl).
+    fn wall_term(&self) -> bool {
+        let c = |name: &str| {
+            self.constants
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|&(_, v)| v)
+        };
+        c("PRESSURE") == Some(0.0) && c("BED") == Some(1.0) && c("BOUNDARY") == Some(1.0)
     }
 }
