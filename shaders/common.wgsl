@@ -552,6 +552,9 @@ fn cols_span(a0: i32, b0: i32, cy: i32) -> vec2<u32> {
     return vec2<u32>(first, textureLoad(cell_view, nb_texel(row + u32(b) + 1u), 0).x);
 }
 
+// The least fill 1 − Σ V_k W a kernel is given (density.rs' FILL_FLOOR).
+const FILL_FLOOR: f32 = 0.25;
+
 // (Σ V_k W, Σ V_k ∂W/∂h) over boundary particles: the density pass's, and forces_views' fill
 // 1 − Σ V_k W at the final h, bit for bit the density's.
 fn boundary_sums(x: vec2<f32>, h: f32) -> vec2<f32> {

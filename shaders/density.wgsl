@@ -47,10 +47,10 @@ fn rho_of_h(x: vec2<f32>, h: f32) -> vec2<f32> {
     if (PRESSURE == 1u) {
         return vec2<f32>(s.x + prm.gas_rho0 * s.z, s.y + prm.gas_rho0 * s.w);
     }
-    let den = max(1.0 - s.z, 0.25);
+    let den = max(1.0 - s.z, FILL_FLOOR);
     let rho = s.x / den;
     var drho = s.y / den;
-    if (1.0 - s.z > 0.25) {
+    if (1.0 - s.z > FILL_FLOOR) {
         drho = (s.y * den + s.x * s.w) / (den * den);
     }
     return vec2<f32>(rho, drho);

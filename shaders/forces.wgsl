@@ -40,7 +40,7 @@ fn forces_views(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     // its final h (the density's, bit for bit): into the free slot of the density's view, which
     // the density pass has finished reading.
     if (WALLED) {
-        let fill = max(1.0 - boundary_sums(p.xy, m.z).x, 0.25);
+        let fill = max(1.0 - boundary_sums(p.xy, m.z).x, FILL_FLOOR);
         textureStore(nb_pos_out, nb_texel(i), vec4<f32>(p.xy, m.x, 1.0 / fill));
     }
 }
@@ -189,9 +189,9 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
         let delta = (level.x - dot(slope_s, offset)) / level.z;
         let slope = bed_i.yz;
         let d_w = max(max(ri / rw, level.y / level.z), hi * length(slope));
-        // Where the fill is floored (1/f = 4), ρ_i no longer follows the wall.
+        // Where the fill is floored, ρ_i no longer follows the wall.
         var walls = vec2<f32>(0.0);
-        if (inv_fill_i < 4.0) {
+        if (inv_fill_i < 1.0 / FILL_FLOOR) {
             walls = wall_gradient(pi, hi);
         }
         let own = (mass + ri * walls) * inv_fill_i / (rw * oi) + slope;

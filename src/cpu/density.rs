@@ -22,6 +22,10 @@ pub struct DensityOut {
     pub fill: f64,
 }
 
+/// The least fill 1 − Σ_k V_k W a kernel is given (deep in a wall's layers the sum would
+/// otherwise blow the density up); where it applies, ρ no longer follows the wall.
+pub const FILL_FLOOR: f64 = 0.25;
+
 /// Sums Σ m_j W, Σ m_j ∂W/∂h over the sheet and Σ V_k W, Σ V_k ∂W/∂h over boundaries.
 #[inline]
 fn sums(p: DVec2, h: f64, k: KernelKind, sheet: &Sheet, bnd: &Boundary) -> (f64, f64, f64, f64) {
@@ -54,9 +58,9 @@ fn rho_of_h(p: DVec2, h: f64, prm: &SimParams, sheet: &Sheet, bnd: &Boundary) ->
         let r0 = prm.gas_rho0 as f64;
         return (rf + r0 * sb, drf + r0 * dsb, 1.0);
     }
-    let den = (1.0 - sb).max(0.25);
+    let den = (1.0 - sb).max(FILL_FLOOR);
     let rho = rf / den;
-    let drho = if 1.0 - sb > 0.25 {
+    let drho = if 1.0 - sb > FILL_FLOOR {
         (drf * den + rf * dsb) / (den * den)
     } else {
         drf / den

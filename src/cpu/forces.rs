@@ -47,7 +47,7 @@ pub fn acceleration(
     let mut a = DVec2::ZERO;
     // Only a particle whose kernel reaches a boundary particle takes the wall term.
     let fill_i = sheet.fill[me.sheet_index];
-    let walled = bed == Bed::Balanced && fill_i < 1.0;
+    let walled = (pressure, bed) == (Pressure::Swe, Bed::Balanced) && fill_i < 1.0;
     let mut wall = WallTerm::default();
     sheet.grid.for_each_near(pi, |kk| {
         if kk == me.sheet_index {
@@ -152,7 +152,7 @@ pub fn acceleration(
     if bed == Bed::Analytic || pressure == Pressure::Gas {
         a -= g * bed_grad;
     }
-    if walled && pressure == Pressure::Swe {
+    if walled {
         a += wall.acceleration(me, prm, fill_i, bed_grad);
     }
     a
@@ -220,8 +220,8 @@ impl WallTerm {
         let delta = (self.level - slope.dot(self.offset)) / self.weight;
         let depth_bar = self.depth / self.weight;
         let d_w = (me.rho / rw).max(depth_bar).max(me.h * bed_grad.length());
-        // Where the fill is floored (density.rs), ρ_i no longer follows the wall.
-        let walls = if fill_i > 0.25 {
+        // Where the fill is floored, ρ_i no longer follows the wall.
+        let walls = if fill_i > super::density::FILL_FLOOR {
             self.walls
         } else {
             DVec2::ZERO
