@@ -691,3 +691,25 @@ fn check_rest_mode_says_whether_a_lake_stays_at_rest() {
     let out = check(&dam);
     assert!(out.contains("does not start at rest"), "{out}");
 }
+
+/// A session without XDG_RUNTIME_DIR (fresh SSH, container, cron) gets a private one, so Mesa
+/// does not print "XDG_RUNTIME_DIR is invalid or not set" on each adapter it opens (lavapipe and
+/// llvmpipe both do), and the directory is gone when the command ends.
+#[test]
+fn without_xdg_runtime_dir_mesa_stays_quiet() {
+    let dir = tempfile::tempdir().unwrap();
+    let tmp = dir.path().join("tmp");
+    std::fs::create_dir(&tmp).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_freshet"))
+        .arg("adapters")
+        .current_dir(dir.path())
+        .env_remove("XDG_RUNTIME_DIR")
+        .env("TMPDIR", &tmp)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(!err.contains("XDG_RUNTIME_DIR"), "{err}");
+    let left: Vec<_> = std::fs::read_dir(&tmp).unwrap().collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
