@@ -23,6 +23,8 @@ override AIRBORNE: bool = false; // some water may be falling
 override NODATA: bool = false;   // the terrain has NoData cells
 override EDGES: bool = true;     // some domain edge is closed (mirror images)
 override COUNT: bool = false;    // count neighbour candidates into ctl.census (freshet bench)
+override MERGE: bool = false;    // overrun particles are absorbed (merge.wgsl)
+override MERGE_LIGHT: f32 = 0.0; // the heaviest mass that may be absorbed
 
 struct Params {
     // SimParams (src/model/params.rs), field for field (tests/layout.rs pins the offsets). Its
@@ -38,6 +40,8 @@ struct Params {
     kappa: f32,
     spacing: f32,
     alpha_visc: f32,
+    beta_visc: f32,
+    merge_ratio: f32,
     mu: f32,
     gas_k: f32,
     gas_rho0: f32,
@@ -149,7 +153,9 @@ struct Control {
     lo_y: atomic<i32>,
     hi_x: atomic<i32>,
     hi_y: atomic<i32>,
-    spare: array<u32, 2>,
+    // Particles absorbed this step and in all (merge.wgsl).
+    merged: atomic<u32>,
+    merged_total: atomic<u32>,
 }
 
 @group(0) @binding(0) var<uniform> prm: Params;

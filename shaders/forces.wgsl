@@ -164,7 +164,8 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
                     let rb = 0.5 * (ri + rj);
                     var pij = 0.0;
                     if (VISCOSITY == 2u) {
-                        pij = -prm.alpha_visc * cb * (hb * vx / (r * r + 0.01 * hb * hb)) / rb;
+                        let mu = hb * vx / (r * r + 0.01 * hb * hb);
+                        pij = (prm.beta_visc * mu - prm.alpha_visc * cb) * mu / rb;
                     } else {
                         pij = -prm.alpha_visc * cb * vx / r / rb;
                     }
@@ -270,7 +271,10 @@ fn forces_walls(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
                 let vx = dot(me.zw, x);
                 if (VISCOSITY >= 2u && vx < 0.0) {
                     let mu = mi.z * vx / (r * r + 0.01 * mi.z * mi.z);
-                    let pib = -prm.alpha_visc * wave_speed(mi.y) * mu / mi.y;
+                    var pib = -prm.alpha_visc * wave_speed(mi.y) * mu / mi.y;
+                    if (VISCOSITY == 2u) {
+                        pib += prm.beta_visc * mu * mu / mi.y;
+                    }
                     a -= mi.y * v * pib * gi;
                 }
             }

@@ -12,6 +12,7 @@ fn f_bits(x: f32) -> u32 {
 @compute @workgroup_size(1)
 fn step_begin() {
     ctl.n_prev = ctl.n_alive;
+    atomicStore(&ctl.merged, 0u);
     if (ctl.running == 0u) {
         return;
     }
@@ -123,6 +124,10 @@ fn kick_drift(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
     var v = pv[i].zw;
     var m = mr[i];
     var z = pz[i];
+    if (MERGE && z.z > 1.0e38) {
+        // Absorbed by the merge pass this step: the sort drops it.
+        return;
+    }
     var a = ax[i];
     var air = AIRBORNE && is_air(z.z);
     if (air && z.z <= height_at(p) + m.y / rw) {

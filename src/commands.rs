@@ -406,7 +406,11 @@ fn cmd_watch(dir: &Path) -> Result<()> {
 fn cmd_check(path: &Path, args: &SceneArgs, rest_mode: bool) -> Result<()> {
     let scene = load_scene(Some(path), args)?;
     let mut backend = CpuBackend::new(&scene)?;
-    let plan = Plan::for_scene(&scene, backend.boundary_count());
+    let plan = Plan::for_scene(
+        &scene,
+        backend.boundary_count(),
+        backend.merge_rule().as_ref(),
+    );
     let st = backend.stats()?;
     let (dt, _) = backend.stable_dt();
     let t = &scene.terrain;

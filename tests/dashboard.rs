@@ -33,6 +33,7 @@ fn fixed_app() -> App {
         airborne: 12,
         emitted: 500,
         removed: 20,
+        merged: 0,
         neighbours_min: 3,
         neighbours_mean: 21.4,
         neighbours_max: 40,

@@ -515,3 +515,31 @@ fn the_gpu_grid_spans_the_water_not_the_domain() {
     );
     assert!(l1 < 1e-2, "depth fields differ by {l1}");
 }
+
+/// A bore of 100 m running over 1 cm (the stress case deep_beside_shallow, to 3 s): the light
+/// particles it overruns are absorbed on both backends alike (docs/architecture.md §4.13), mass
+/// is kept, and they no longer pile up ahead of it (528 neighbours without the absorption).
+#[test]
+fn overrun_particles_are_absorbed_alike_on_both_backends() {
+    let text = "[terrain]\nkind = \"flat\"\nsize = [400.0, 40.0]\ncell = 2.0\n\
+        [particles]\nspacing = 4.0\n[time]\nend = 3.0\noutput_every = 1.0\n\
+        [[water]]\nregion = { rect = [0.0, 0.0, 100.0, 40.0] }\ndepth = 100.0\n\
+        [[water]]\nregion = { rect = [100.0, 0.0, 400.0, 40.0] }\ndepth = 0.01\n";
+    let s = Scene::from_text(text, "bore.toml", "bore", std::path::Path::new("."), &[]).unwrap();
+    let run = |b: &mut dyn Backend| {
+        b.advance_to(3.0).unwrap();
+        let st = b.stats().unwrap();
+        assert!(st.ledger_error <= 1e-6 && st.nan_count == 0, "{st:?}");
+        assert_eq!(st.active + st.merged, 1000, "{st:?}");
+        assert!(st.neighbours_max <= 64, "{st:?}");
+        st
+    };
+    let cpu = run(&mut CpuBackend::new(&s).unwrap());
+    eprintln!("cpu: {} merged, max speed {:.2}", cpu.merged, cpu.max_speed);
+    assert!(cpu.merged >= 100, "{cpu:?}");
+    let Some(mut g) = gpu(&s) else { return };
+    let gpu = run(&mut g);
+    eprintln!("gpu: {} merged, max speed {:.2}", gpu.merged, gpu.max_speed);
+    close("merged", gpu.merged as f64, cpu.merged as f64, 0.1, 0.0);
+    close("max speed", gpu.max_speed, cpu.max_speed, 0.05, 0.0);
+}

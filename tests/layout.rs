@@ -122,6 +122,8 @@ fn sim_params() -> Vec<Field> {
         kappa => "kappa",
         spacing => "spacing",
         alpha_visc => "alpha_visc",
+        beta_visc => "beta_visc",
+        merge_ratio => "merge_ratio",
         mu => "mu",
         gas_k => "gas_k",
         gas_rho0 => "gas_rho0",
@@ -228,7 +230,8 @@ fn control() -> Vec<Field> {
         lo_y => "lo_y",
         hi_x => "hi_x",
         hi_y => "hi_y",
-        spare => "spare",
+        merged => "merged",
+        merged_total => "merged_total",
     })
 }
 

@@ -159,7 +159,7 @@ fn the_plan_holds_only_what_a_scene_uses() {
     let plan = |f: &str| {
         let s = scene(f, &[]);
         let b = CpuBackend::new(&s).unwrap();
-        Plan::for_scene(&s, b.boundary_count())
+        Plan::for_scene(&s, b.boundary_count(), b.merge_rule().as_ref())
     };
     let ritter = plan("ritter.toml");
     let names = ritter.names();

@@ -47,8 +47,9 @@ fn passing_cases_exit_0_and_write_both_reports() {
 fn a_failing_case_fails_the_command_and_says_why() {
     let Some(_) = common::data_dir() else { return };
     let dir = tempfile::tempdir().unwrap();
-    // 100 m of water beside 1 cm: the bore sweeps the light particles ahead faster than the
-    // physical bound (measured 129 m/s on the CPU against 62.6; issue 8, not solved).
+    // 100 m of water beside 1 cm: the light particles the bore overruns are absorbed
+    // (docs/architecture.md §4.13), but its front still runs past the physical bound (70.1 m/s
+    // on both backends against 62.6; issue 8, not solved).
     let o = stress("deep_beside_shallow", dir.path());
     assert_eq!(o.status.code(), Some(1));
     let text = String::from_utf8_lossy(&o.stdout);
@@ -89,5 +90,33 @@ fn the_cases_that_pass_keep_passing() {
             String::from_utf8_lossy(&o.stdout),
             String::from_utf8_lossy(&o.stderr)
         );
+    }
+}
+
+/// `corners` (stress.rs' scene, its 0.25 s frames made 0.05 s) stays below its bound of
+/// 4.95 m/s at every step, not only at its frames. Without β in the artificial viscosity
+/// (docs/architecture.md §4.7) sheets crossing in the corner ran through one another and shot
+/// one particle out at 5.56 m/s between frames (5.99 with 0.01 s frames).
+#[test]
+fn corners_stays_within_its_bound_at_every_step() {
+    let text =
+        "[terrain]\nkind = \"flat\"\nsize = [4.0, 4.0]\ncell = 0.05\n[particles]\nspacing = 0.05\n\
+        [time]\nend = 3.0\noutput_every = 0.05\n\
+        [[water]]\nregion = { rect = [2.0, 2.0, 3.5, 3.5] }\ndepth = 0.1\nvelocity = [2.1, 2.1]\n";
+    let scene =
+        freshet::scene::Scene::from_text(text, "corners.toml", "corners", Path::new("."), &[])
+            .unwrap();
+    for choice in common::backends() {
+        let mut b = freshet::backend::make_backend(&scene, choice).unwrap();
+        let (mut frame, mut fastest) = (0.05, 0.0f64);
+        while b.time() < 3.0 {
+            if b.advance(frame, 1).unwrap() {
+                frame += 0.05;
+            }
+            let s = b.snapshot().unwrap();
+            fastest = s.vel.iter().map(|v| v.length()).fold(fastest, f64::max);
+        }
+        eprintln!("{}: fastest {fastest:.3} m/s", b.name());
+        assert!(fastest < 4.95, "{}: {fastest} m/s", b.name());
     }
 }

@@ -26,6 +26,8 @@ pub struct FrameStats {
     pub airborne: u64,
     pub emitted: u64,
     pub removed: u64,
+    /// Particles absorbed by heavier ones that overran them (docs/architecture.md §4.13).
+    pub merged: u64,
     pub neighbours_min: u32,
     pub neighbours_mean: f64,
     pub neighbours_max: u32,

@@ -41,6 +41,7 @@ pub fn acceleration(
     let bed = prm.bed();
     let visc = prm.viscosity();
     let alpha = prm.alpha_visc as f64;
+    let beta = prm.beta_visc as f64;
     let (bed_h, bed_grad) = terrain.sample(pi);
     let eta_i = bed_h + ri / rw;
     let gas_p = |rho: f64| prm.gas_k as f64 * (rho - prm.gas_rho0 as f64);
@@ -109,7 +110,7 @@ pub fn acceleration(
                 let rb = 0.5 * (ri + rj);
                 let pi_ij = if visc == Viscosity::Artificial {
                     let mu = hb * vx / (r * r + 0.01 * hb * hb);
-                    -alpha * cb * mu / rb
+                    (beta * mu - alpha * cb) * mu / rb
                 } else {
                     -alpha * cb * vx / r / rb
                 };
@@ -144,7 +145,10 @@ pub fn acceleration(
             let vx = me.vel.dot(x);
             if matches!(visc, Viscosity::Artificial | Viscosity::LaxFriedrichs) && vx < 0.0 {
                 let mu = hi * vx / (r * r + 0.01 * hi * hi);
-                let pi_ib = -alpha * ci * mu / ri;
+                let mut pi_ib = -alpha * ci * mu / ri;
+                if visc == Viscosity::Artificial {
+                    pi_ib += beta * mu * mu / ri;
+                }
                 a -= ri * v * pi_ib * gi;
             }
         });

@@ -10,6 +10,7 @@ pub mod density;
 pub mod forces;
 pub mod grid;
 pub mod integrate;
+pub mod merge;
 pub mod modes;
 mod placement;
 mod probe;
@@ -77,6 +78,8 @@ pub struct CpuBackend {
     note: Option<String>,
     /// What mass balancing did to the initial water, when a block asked for it.
     balance: Option<balance::BalanceReport>,
+    /// How overrun particles are absorbed; None where no particle can be.
+    merge: Option<merge::MergeRule>,
 }
 
 impl CpuBackend {
@@ -137,11 +140,13 @@ impl CpuBackend {
             cell: prm.h0 as f64,
             note: None,
             balance: None,
+            merge: None,
         };
         b.place_initial_water(scene);
         b.rebuild_sheet();
         b.density_pass();
         b.balance = b.balance_masses(scene)?;
+        b.merge = b.scene_merge_rule();
         b.clock.vol_initial = b.volume();
         b.forces_pass();
         Ok(b)
@@ -438,11 +443,29 @@ impl CpuBackend {
         }
     }
 
+    /// The scene's rule for overrun particles, from the masses of its initial water (after
+    /// balancing) and of what its inflows emit.
+    fn scene_merge_rule(&self) -> Option<merge::MergeRule> {
+        let rw = self.prm.water_density as f64;
+        let inflow = (0..self.emitter.inflows.len())
+            .map(|f| rw * self.emitter.particle_volume(f, self.spacing));
+        merge::MergeRule::for_masses(
+            self.prm.merge_ratio as f64,
+            self.parts.mass.iter().copied().chain(inflow),
+            self.prm.gravity as f64,
+            rw,
+        )
+    }
+
     /// One kick–drift–kick step of length dt.
     fn step_once(&mut self, dt: f64) -> Result<(), Instability> {
         let prm = self.prm;
         let g = prm.gravity as f64;
         let rw = prm.water_density as f64;
+        // Overrun particles join their absorbers first, on the sheet the last step left.
+        if let Some(rule) = self.merge {
+            self.clock.merged += merge::absorb(&rule, &self.sheet, &mut self.parts);
+        }
         let n = self.parts.pos.len();
         // Kick (half) with friction and the restraint; ballistic fall for airborne particles.
         for i in 0..n {

@@ -18,6 +18,7 @@ impl CpuBackend {
             dt: self.clock.dt_last,
             emitted: self.clock.emitted,
             removed: self.clock.removed,
+            merged: self.clock.merged,
             volume_initial: self.clock.vol_initial,
             volume_in: self.clock.vol_in,
             volume_out: self.clock.vol_out,

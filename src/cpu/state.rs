@@ -73,6 +73,11 @@ impl CpuBackend {
             .map_or(0, |i| self.parts.id[i])
     }
 
+    /// How overrun particles are absorbed (None where none can be).
+    pub fn merge_rule(&self) -> Option<super::merge::MergeRule> {
+        self.merge
+    }
+
     pub fn params(&self) -> &SimParams {
         &self.prm
     }

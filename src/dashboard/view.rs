@@ -112,8 +112,16 @@ fn header(f: &mut Frame, app: &App, area: Rect) {
             s.t, app.end, s.step, s.dt, s.cfl
         )),
         Line::from(format!(
-            "particles {}  airborne {}  emitted {}  removed {}",
-            s.active, s.airborne, s.emitted, s.removed
+            "particles {}  airborne {}  emitted {}  removed {}{}",
+            s.active,
+            s.airborne,
+            s.emitted,
+            s.removed,
+            if s.merged > 0 {
+                format!("  merged {}", s.merged)
+            } else {
+                String::new()
+            }
         )),
     ];
     if let Some((_, Some(m))) = &app.finished {

@@ -207,9 +207,9 @@ mod tests {
                 }
             }
         }
-        // density, forces_views, forces, probe_points, stats_partial, and the sort's bounds,
-        // count, scatter.
-        assert_eq!(readers, 8);
+        // density, forces_views, forces, probe_points, stats_partial, the sort's bounds,
+        // count, scatter, and merge_pick, merge_absorb.
+        assert_eq!(readers, 10);
     }
 
     #[test]

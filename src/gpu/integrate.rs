@@ -32,10 +32,9 @@ impl IntegratePass {
         })
     }
 
-    /// dt and this step's grid, then the first half kick and the drift.
-    pub fn record_begin(&self, pass: &mut wgpu::ComputePass, b: Bind, n: u32, max_dim: u32) {
+    /// dt and this step's grid (the first half kick and the drift follow, after any merge).
+    pub fn record_begin(&self, pass: &mut wgpu::ComputePass, b: Bind) {
         self.step_begin.dispatch_groups(pass, b, 1);
-        self.record_drift(pass, b, n, max_dim);
     }
 
     /// The first half kick and the drift alone (also `freshet bench`'s profile, with dt = 0:

@@ -5,7 +5,8 @@
 //! - [`bindings`]: which of those bindings each entry point uses (naga reflection), so every
 //!   pipeline layout holds only its own (at most 8 storage buffers);
 //! - one pass per WGSL file, each with its Rust owner: [`sort`] (`shaders/sort.wgsl`),
-//!   [`density`], [`forces`], [`integrate`], [`emit`], [`stats`], [`probe`]; `shaders/common.wgsl` is the
+//!   [`density`], [`forces`], [`integrate`], [`emit`], [`stats`], [`probe`], [`merge`];
+//!   `shaders/common.wgsl` is the
 //!   header every pass is compiled with;
 //! - [`backend`]: [`GpuBackend`], which records batches of steps and implements
 //!   [`crate::backend::Backend`].
@@ -17,6 +18,7 @@ pub mod density;
 pub mod emit;
 pub mod forces;
 pub mod integrate;
+pub mod merge;
 pub mod probe;
 pub mod resident;
 pub mod sort;
@@ -39,6 +41,7 @@ pub fn shader_sources() -> Vec<(&'static str, String)> {
         ),
         ("stats.wgsl", include_str!("../../shaders/stats.wgsl")),
         ("probe.wgsl", include_str!("../../shaders/probe.wgsl")),
+        ("merge.wgsl", include_str!("../../shaders/merge.wgsl")),
     ]
     .into_iter()
     .map(|(name, src)| (name, resident::assemble(src)))

@@ -111,7 +111,8 @@ pub struct Control {
     pub lo_y: i32,
     pub hi_x: i32,
     pub hi_y: i32,
-    pub spare: [u32; 2],
+    pub merged: u32,
+    pub merged_total: u32,
 }
 
 /// The sheet's cell bounds before any particle is counted (lo, hi): empty.

@@ -2,6 +2,7 @@
 
 pub mod analytic;
 pub mod kernels;
+pub mod merge;
 pub mod params;
 pub mod plan;
 pub mod rng;

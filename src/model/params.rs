@@ -64,7 +64,7 @@ pub enum Viscosity {
     None,
     /// Müller's μ∇²v (negligible at ρ ≈ 1000 kg/m²).
     Paper,
-    /// Monaghan's Π_ij with c = √(g d) on approaching pairs.
+    /// Monaghan's Π_ij = (−α c̄ μ_ij + β μ_ij²)/ρ̄ with c = √(g d) on approaching pairs.
     #[default]
     Artificial,
     /// Ata & Soulaimani's Lax–Friedrichs flux: Π_ij = −α c̄ (v_ij·x̂_ij)/ρ̄ on approaching pairs.
@@ -92,6 +92,10 @@ pub struct SimParams {
     pub kappa: f32,
     pub spacing: f32,
     pub alpha_visc: f32,
+    /// Monaghan's β (`artificial` only).
+    pub beta_visc: f32,
+    /// K of the absorption of overrun particles (`cpu::merge`); 0 turns it off.
+    pub merge_ratio: f32,
     pub mu: f32,
     pub gas_k: f32,
     pub gas_rho0: f32,

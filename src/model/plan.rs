@@ -1,6 +1,8 @@
 //! The features a scene uses decide which passes and buffers exist (docs/architecture.md §3): a scene pays only
 //! for what it uses. Both backends follow this plan; `freshet check` prints it.
 
+use crate::model::merge::MergeRule;
+use crate::model::params::Viscosity;
 use crate::scene::Scene;
 use std::fmt;
 
@@ -27,7 +29,9 @@ impl Plan {
         self.passes.iter().map(|p| p.name).collect()
     }
 
-    pub fn for_scene(scene: &Scene, boundary_particles: usize) -> Plan {
+    /// The plan of `scene`, whose reference backend has `boundary_particles` and absorbs
+    /// overrun particles by `merge` (`CpuBackend::merge_rule`).
+    pub fn for_scene(scene: &Scene, boundary_particles: usize, merge: Option<&MergeRule>) -> Plan {
         let prm = &scene.params;
         let mut passes = Vec::new();
         let mut add = |name: &'static str, detail: String| passes.push(Pass { name, detail });
@@ -40,6 +44,15 @@ impl Plan {
             add(
                 "airborne",
                 "ballistic fall; join the sheet at the surface".into(),
+            );
+        }
+        if let Some(m) = merge {
+            add(
+                "merge",
+                format!(
+                    "absorb particles of at most {:.4e} kg overrun by ones {} × heavier",
+                    m.light, m.ratio
+                ),
             );
         }
         add(
@@ -110,7 +123,13 @@ impl Plan {
         if !flat {
             terms.push(format!("{:?} bed", prm.bed()));
         }
-        terms.push(format!("{:?} viscosity", prm.viscosity()));
+        terms.push(match prm.viscosity() {
+            Viscosity::Artificial => format!(
+                "Artificial viscosity (α {}, β {})",
+                prm.alpha_visc, prm.beta_visc
+            ),
+            v => format!("{v:?} viscosity"),
+        });
         if boundary_particles > 0 {
             terms.push(format!("{boundary_particles} boundary particles"));
         }

@@ -412,6 +412,15 @@ fn check_numbers(spec: &SceneSpec, ctx: &Ctx) -> Result<()> {
         }
     }
     nonneg(ctx, m.alpha, "model.alpha")?;
+    if let Some(b) = m.beta {
+        nonneg(ctx, b, "model.beta")?;
+    }
+    if m.merge_ratio.is_nan() || (m.merge_ratio != 0.0 && m.merge_ratio < 2.0) {
+        return Err(ctx.at(
+            "model.merge_ratio",
+            format!("{} must be 0 (off) or at least 2", m.merge_ratio),
+        ));
+    }
     nonneg(ctx, m.mu, "model.mu")?;
     positive(ctx, m.gravity, "model.gravity")?;
     positive(ctx, m.water_density, "model.water_density")?;
@@ -736,6 +745,8 @@ fn sim_params(spec: &SceneSpec, w: f64, h: f64, friction_on: bool) -> SimParams 
         kappa: p.h_factor as f32,
         spacing: p.spacing as f32,
         alpha_visc: m.alpha as f32,
+        beta_visc: m.beta.unwrap_or(2.0 * m.alpha) as f32,
+        merge_ratio: m.merge_ratio as f32,
         mu: m.mu as f32,
         gas_k: m.gas_k as f32,
         gas_rho0: m.gas_rho0 as f32,

@@ -209,6 +209,14 @@ pub struct ModelSpec {
     /// Monaghan's α for `artificial`; the scale of the Lax–Friedrichs flux for `lax_friedrichs`.
     #[serde(default = "d_alpha")]
     pub alpha: f64,
+    /// Monaghan's β of `artificial`: the term quadratic in the approach speed, which stops
+    /// supercritical sheets from running through one another (Monaghan 1992). Default 2α.
+    #[serde(default)]
+    pub beta: Option<f64>,
+    /// A particle overrun by one at least this many times heavier is absorbed into it
+    /// (docs/architecture.md §4.13); 0 turns it off.
+    #[serde(default = "d_merge_ratio")]
+    pub merge_ratio: f64,
     /// Dynamic viscosity μ of `viscosity = "paper"` (Table 1: 0.1).
     #[serde(default = "d_mu")]
     pub mu: f64,
@@ -237,6 +245,9 @@ pub struct ModelSpec {
 
 fn d_alpha() -> f64 {
     0.3
+}
+fn d_merge_ratio() -> f64 {
+    100.0
 }
 fn d_mu() -> f64 {
     0.1

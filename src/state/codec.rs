@@ -5,7 +5,7 @@
 use super::{Clock, Particles, SolverState};
 use glam::DVec2;
 
-pub const MAGIC: &[u8; 12] = b"FRESHETSTA05";
+pub const MAGIC: &[u8; 12] = b"FRESHETSTA06";
 
 pub fn encode(s: &SolverState) -> Vec<u8> {
     let mut w = Writer(MAGIC.to_vec());
@@ -21,7 +21,7 @@ pub fn encode(s: &SolverState) -> Vec<u8> {
     ] {
         w.f64(v);
     }
-    for v in [c.step, c.next_id as u64, c.emitted, c.removed] {
+    for v in [c.step, c.next_id as u64, c.emitted, c.removed, c.merged] {
         w.u64(v);
     }
     w.f64s(&s.pending);
@@ -62,6 +62,7 @@ pub fn decode(bytes: &[u8], inflows: usize) -> Result<SolverState, String> {
     let next_id = u32::try_from(r.u64()?).map_err(|_| "particle id counter out of range")?;
     let emitted = r.u64()?;
     let removed = r.u64()?;
+    let merged = r.u64()?;
     let pending = r.f64s()?;
     let drawn = r.u64s()?;
     let nq = r.u64()?;
@@ -104,6 +105,7 @@ pub fn decode(bytes: &[u8], inflows: usize) -> Result<SolverState, String> {
             vol_out,
             emitted,
             removed,
+            merged,
             next_id,
         },
         cell,
@@ -278,7 +280,7 @@ mod tests {
         }
         // A count of 2⁶⁴ − 1 items is refused, not allocated.
         let mut huge = b.clone();
-        let at = MAGIC.len() + 7 * 8 + 4 * 8;
+        let at = MAGIC.len() + 7 * 8 + 5 * 8;
         huge[at..at + 8].copy_from_slice(&u64::MAX.to_le_bytes());
         assert!(decode(&huge, 1).is_err());
     }

@@ -97,6 +97,8 @@ pub struct Clock {
     pub vol_out: f64,
     pub emitted: u64,
     pub removed: u64,
+    /// Particles absorbed by heavier ones that overran them (`cpu::merge`).
+    pub merged: u64,
     /// The id the next particle gets.
     pub next_id: u32,
 }

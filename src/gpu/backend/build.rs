@@ -11,6 +11,7 @@ use crate::gpu::density::DensityPass;
 use crate::gpu::emit::{self, EmitLayout, EmitPass};
 use crate::gpu::forces::ForcesPass;
 use crate::gpu::integrate::IntegratePass;
+use crate::gpu::merge::MergePass;
 use crate::gpu::probe::ProbePass;
 use crate::gpu::resident::{
     feature_constants, Features, Layouts, Resident, Sizes, StaticData, StepParams, NB_WIDTH,
@@ -243,6 +244,7 @@ impl GpuBackend {
         let emitter = host.emitter().clone();
         let plan = EmissionPlan::new(scene, &emitter, &prm, dx);
         let (fixed_dt, substep) = host.dt_rule();
+        let merge = host.merge_rule();
         let state = host.into_state();
         let parts = state.particles;
         // Room for the water the inflows will add by the scene's end.
@@ -302,7 +304,11 @@ impl GpuBackend {
             .map_err(|e| Error::bad(format!("{e} (adapter {})", ctx.describe())))?;
         let layouts = Layouts::new(&ctx)?;
         let res = Resident::new(&ctx, &layouts, sizes, &params, &tables.data(&plan.table))?;
-        let c = feature_constants(&features(&prm, &tables, &parts));
+        let mut c = feature_constants(&features(&prm, &tables, &parts));
+        if let Some(rule) = merge {
+            c.push(("MERGE", 1.0));
+            c.push(("MERGE_LIGHT", rule.light as f32 as f64));
+        }
         let passes = Passes {
             sort: SortPass::new(&ctx, &layouts, &c)?,
             density: DensityPass::new(&ctx, &layouts, &c)?,
@@ -311,6 +317,10 @@ impl GpuBackend {
             stats: StatsPass::new(&ctx, &layouts, &c)?,
             probe: ProbePass::new(&ctx, &layouts, &c)?,
             emit: EmitPass::new(&ctx, &layouts, &c)?,
+            merge: merge
+                .is_some()
+                .then(|| MergePass::new(&ctx, &layouts, &c))
+                .transpose()?,
         };
         let mut clock = state.clock;
         // The ledger starts from the masses the device holds (f32); + 0.0 because an empty
@@ -334,6 +344,7 @@ impl GpuBackend {
             emission: plan,
             emitted_seen: vec![0; inflows],
             removed_seen: 0,
+            merged_seen: 0,
             removed_units_seen: 0,
             parity: 0,
             grid_cells: u32::MAX,

@@ -27,6 +27,7 @@ use super::density::DensityPass;
 use super::emit::{self, EmitPass};
 use super::forces::ForcesPass;
 use super::integrate::IntegratePass;
+use super::merge::MergePass;
 use super::probe::ProbePass;
 use super::resident::{
     BatchHeader, Control, Layouts, Resident, StepParams, CENSUS_OFFSET, EMPTY_BOUNDS, HIST_BINS,
@@ -57,6 +58,8 @@ struct Passes {
     stats: StatsPass,
     probe: ProbePass,
     emit: EmitPass,
+    /// Only for a scene that can absorb overrun particles.
+    merge: Option<MergePass>,
 }
 
 struct ProbeBuffer {
@@ -96,6 +99,7 @@ pub struct GpuBackend {
     /// bit-identical too).
     emitted_seen: Vec<u32>,
     removed_seen: u32,
+    merged_seen: u32,
     removed_units_seen: u64,
     /// Which buffer set holds the current state.
     parity: usize,

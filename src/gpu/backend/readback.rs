@@ -217,6 +217,7 @@ impl GpuBackend {
             cfl: c.cfl_last,
             emitted: c.emitted,
             removed: c.removed,
+            merged: c.merged,
             volume_initial: c.vol_initial,
             volume_in: c.vol_in,
             volume_out: c.vol_out,

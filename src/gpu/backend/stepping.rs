@@ -140,6 +140,7 @@ impl GpuBackend {
         self.n_sheet = c.batch.n_sheet;
         self.emitted_seen.fill(0);
         self.removed_seen = 0;
+        self.merged_seen = 0;
         self.removed_units_seen = 0;
         Ok(())
     }
@@ -267,7 +268,11 @@ impl GpuBackend {
         let p = &self.passes;
         // The sort gathers set `parity` into the other set, which the rest of the step uses.
         let (this, next) = (self.res.bind(parity), self.res.bind(1 - parity));
-        p.integrate.record_begin(pass, this, n, MAX_DIM);
+        p.integrate.record_begin(pass, this);
+        if let Some(merge) = &p.merge {
+            merge.record(pass, this, n, MAX_DIM);
+        }
+        p.integrate.record_drift(pass, this, n, MAX_DIM);
         if !self.emitter.inflows.is_empty() {
             p.emit.record(pass, this);
         }
@@ -360,6 +365,8 @@ impl GpuBackend {
         self.n_sheet = c.batch.n_sheet;
         self.clock.removed += (c.removed - self.removed_seen) as u64;
         self.removed_seen = c.removed;
+        self.clock.merged += (c.merged_total - self.merged_seen) as u64;
+        self.merged_seen = c.merged_total;
         let units = ((c.removed_hi as u64) << 32) | c.removed_lo as u64;
         self.clock.vol_out += (units - self.removed_units_seen) as f64
             * self.params.mass_unit as f64
