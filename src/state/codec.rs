@@ -6,6 +6,9 @@ use super::{Clock, Particles, SolverState};
 use glam::DVec2;
 
 pub const MAGIC: &[u8; 12] = b"FRESHETSTA06";
+/// The format before the merged-particle count (December 2026): still read, with none merged,
+/// so that a long run checkpointed by the build before resumes on this one.
+const MAGIC_05: &[u8; 12] = b"FRESHETSTA05";
 
 pub fn encode(s: &SolverState) -> Vec<u8> {
     let mut w = Writer(MAGIC.to_vec());
@@ -62,7 +65,7 @@ pub fn decode(bytes: &[u8], inflows: usize) -> Result<SolverState, String> {
     let next_id = u32::try_from(r.u64()?).map_err(|_| "particle id counter out of range")?;
     let emitted = r.u64()?;
     let removed = r.u64()?;
-    let merged = r.u64()?;
+    let merged = if r.version == 5 { 0 } else { r.u64()? };
     let pending = r.f64s()?;
     let drawn = r.u64s()?;
     let nq = r.u64()?;
@@ -155,16 +158,24 @@ impl Writer {
 struct Reader<'a> {
     buf: &'a [u8],
     at: usize,
+    /// 5 or 6 (the magic's last digits).
+    version: u32,
 }
 
 impl<'a> Reader<'a> {
     fn new(buf: &'a [u8]) -> Result<Reader<'a>, String> {
-        if buf.len() < MAGIC.len() || &buf[..MAGIC.len()] != MAGIC {
+        let head = buf.get(..MAGIC.len());
+        let version = if head == Some(MAGIC) {
+            6
+        } else if head == Some(MAGIC_05) {
+            5
+        } else {
             return Err("not a freshet solver state of this version (bad magic)".into());
-        }
+        };
         Ok(Reader {
             buf,
             at: MAGIC.len(),
+            version,
         })
     }
     fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
@@ -283,5 +294,22 @@ mod tests {
         let at = MAGIC.len() + 7 * 8 + 5 * 8;
         huge[at..at + 8].copy_from_slice(&u64::MAX.to_le_bytes());
         assert!(decode(&huge, 1).is_err());
+    }
+
+    #[test]
+    fn a_state_of_the_format_before_reads_with_none_merged() {
+        let mut s = sample();
+        s.clock.merged = 9;
+        let b = encode(&s);
+        // Version 05: the same bytes without the merged count (after t … cell, step, next_id,
+        // emitted, removed).
+        let at = MAGIC.len() + 7 * 8 + 4 * 8;
+        let mut old = MAGIC_05.to_vec();
+        old.extend_from_slice(&b[MAGIC.len()..at]);
+        old.extend_from_slice(&b[at + 8..]);
+        let back = decode(&old, 1).unwrap();
+        assert_eq!(back.clock.merged, 0);
+        s.clock.merged = 0;
+        assert_eq!(encode(&back), encode(&s));
     }
 }
