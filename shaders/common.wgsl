@@ -156,6 +156,9 @@ struct Control {
     // Particles absorbed this step and in all (merge.wgsl).
     merged: atomic<u32>,
     merged_total: atomic<u32>,
+    // The fastest sheet particle after any kick since the upload (float bits).
+    peak_bits: atomic<u32>,
+    pad_end: array<u32, 3>,
 }
 
 @group(0) @binding(0) var<uniform> prm: Params;

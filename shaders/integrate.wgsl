@@ -244,7 +244,11 @@ fn kick(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         pvi = vec4<f32>(pvi.xy, v);
         pv[i] = pvi;
         let c = sqrt(g * max(m.y / prm.water_density, 0.0));
-        rate = (c + length(v)) / m.z;
+        let speed = length(v);
+        rate = (c + speed) / m.z;
+        if (is_finite(speed) && f_bits(speed) > atomicLoad(&ctl.peak_bits)) {
+            atomicMax(&ctl.peak_bits, f_bits(speed));
+        }
         let acc = length(ax[i].xy);
         if (acc > 0.0) {
             lower(f_bits(0.25 * sqrt(m.z / acc)));

@@ -34,6 +34,7 @@ fn fixed_app() -> App {
         emitted: 500,
         removed: 20,
         merged: 0,
+        peak_speed: 3.5,
         neighbours_min: 3,
         neighbours_mean: 21.4,
         neighbours_max: 40,

@@ -232,6 +232,8 @@ fn control() -> Vec<Field> {
         hi_y => "hi_y",
         merged => "merged",
         merged_total => "merged_total",
+        peak_bits => "peak_bits",
+        pad => "pad_end",
     })
 }
 

@@ -39,6 +39,9 @@ pub struct FrameStats {
     pub restraint_mean: f64,
     pub restraint_max: f64,
     pub max_speed: f64,
+    /// The fastest sheet particle in the initial state and at the end of every step so far
+    /// (`Clock::peak_speed`): `max_speed` without the gaps between frames.
+    pub peak_speed: f64,
     /// 99th-percentile speed over wet particles.
     pub p99_speed: f64,
     /// Water volume now (m³), and the ledger's initial, inflow and outflow volumes.

@@ -149,7 +149,17 @@ impl CpuBackend {
         b.merge = b.scene_merge_rule();
         b.clock.vol_initial = b.volume();
         b.forces_pass();
+        b.note_peak_speed();
         Ok(b)
+    }
+
+    /// Raises `Clock::peak_speed` to the fastest sheet particle now.
+    fn note_peak_speed(&mut self) {
+        for i in 0..self.parts.pos.len() {
+            if self.on_sheet(i) {
+                self.clock.peak_speed = self.clock.peak_speed.max(self.parts.vel[i].length());
+            }
+        }
     }
 
     /// What mass balancing did to the initial water (None when no block asked for it).
@@ -556,6 +566,7 @@ impl CpuBackend {
             }
         }
         self.copy_to_ghosts();
+        self.note_peak_speed();
         self.clock.t += dt;
         self.clock.step += 1;
         self.clock.dt_last = dt;

@@ -19,6 +19,7 @@ impl CpuBackend {
             emitted: self.clock.emitted,
             removed: self.clock.removed,
             merged: self.clock.merged,
+            peak_speed: self.clock.peak_speed,
             volume_initial: self.clock.vol_initial,
             volume_in: self.clock.vol_in,
             volume_out: self.clock.vol_out,

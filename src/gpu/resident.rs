@@ -113,6 +113,8 @@ pub struct Control {
     pub hi_y: i32,
     pub merged: u32,
     pub merged_total: u32,
+    pub peak_bits: u32,
+    pub pad: [u32; 3],
 }
 
 /// The sheet's cell bounds before any particle is counted (lo, hi): empty.

@@ -6,8 +6,9 @@ use super::{Clock, Particles, SolverState};
 use glam::DVec2;
 
 pub const MAGIC: &[u8; 12] = b"FRESHETSTA06";
-/// The format before the merged-particle count (December 2026): still read, with none merged,
-/// so that a long run checkpointed by the build before resumes on this one.
+/// The format before the merged-particle count and the peak speed (December 2026): still read,
+/// with none merged and the peak from the resumed steps on, so that a long run checkpointed by
+/// the build before resumes on this one.
 const MAGIC_05: &[u8; 12] = b"FRESHETSTA05";
 
 pub fn encode(s: &SolverState) -> Vec<u8> {
@@ -21,6 +22,7 @@ pub fn encode(s: &SolverState) -> Vec<u8> {
         c.vol_in,
         c.vol_out,
         s.cell,
+        c.peak_speed,
     ] {
         w.f64(v);
     }
@@ -61,6 +63,7 @@ pub fn decode(bytes: &[u8], inflows: usize) -> Result<SolverState, String> {
         *v = r.f64()?;
     }
     let [t, dt_last, cfl_last, vol_initial, vol_in, vol_out, cell] = f;
+    let peak_speed = if r.version == 5 { 0.0 } else { r.f64()? };
     let step = r.u64()?;
     let next_id = u32::try_from(r.u64()?).map_err(|_| "particle id counter out of range")?;
     let emitted = r.u64()?;
@@ -109,6 +112,7 @@ pub fn decode(bytes: &[u8], inflows: usize) -> Result<SolverState, String> {
             emitted,
             removed,
             merged,
+            peak_speed,
             next_id,
         },
         cell,
@@ -291,7 +295,7 @@ mod tests {
         }
         // A count of 2⁶⁴ − 1 items is refused, not allocated.
         let mut huge = b.clone();
-        let at = MAGIC.len() + 7 * 8 + 5 * 8;
+        let at = MAGIC.len() + 8 * 8 + 5 * 8;
         huge[at..at + 8].copy_from_slice(&u64::MAX.to_le_bytes());
         assert!(decode(&huge, 1).is_err());
     }
@@ -300,16 +304,19 @@ mod tests {
     fn a_state_of_the_format_before_reads_with_none_merged() {
         let mut s = sample();
         s.clock.merged = 9;
+        s.clock.peak_speed = 2.5;
         let b = encode(&s);
-        // Version 05: the same bytes without the merged count (after t … cell, step, next_id,
-        // emitted, removed).
-        let at = MAGIC.len() + 7 * 8 + 4 * 8;
+        // Version 05: the same bytes without the peak speed (after t … cell) and the merged
+        // count (after step, next_id, emitted, removed).
+        let (peak, merged) = (MAGIC.len() + 7 * 8, MAGIC.len() + 8 * 8 + 4 * 8);
         let mut old = MAGIC_05.to_vec();
-        old.extend_from_slice(&b[MAGIC.len()..at]);
-        old.extend_from_slice(&b[at + 8..]);
+        old.extend_from_slice(&b[MAGIC.len()..peak]);
+        old.extend_from_slice(&b[peak + 8..merged]);
+        old.extend_from_slice(&b[merged + 8..]);
         let back = decode(&old, 1).unwrap();
-        assert_eq!(back.clock.merged, 0);
+        assert_eq!((back.clock.merged, back.clock.peak_speed), (0, 0.0));
         s.clock.merged = 0;
+        s.clock.peak_speed = 0.0;
         assert_eq!(encode(&back), encode(&s));
     }
 }

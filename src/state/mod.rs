@@ -99,6 +99,9 @@ pub struct Clock {
     pub removed: u64,
     /// Particles absorbed by heavier ones that overran them (`cpu::merge`).
     pub merged: u64,
+    /// The fastest sheet particle in the initial state and at the end of every step since
+    /// (m/s): what frames sample, without the gaps between them.
+    pub peak_speed: f64,
     /// The id the next particle gets.
     pub next_id: u32,
 }

@@ -439,10 +439,11 @@ fn drive(b: &mut dyn Backend, scene: &Scene, case: &Case, o: &mut Outcome) -> Re
         let st = b.stats()?;
         o.nan = o.nan.max(st.nan_count);
         o.ledger_max = o.ledger_max.max(st.ledger_error);
-        // A lake is judged at the end; a flow by its fastest moment.
+        // A lake is judged at the end; a flow by its fastest moment at any step (a splash
+        // between two frames counts).
         o.max_speed = match case.expect {
             Expect::Rest { .. } => st.max_speed,
-            _ => o.max_speed.max(st.max_speed),
+            _ => o.max_speed.max(st.peak_speed),
         };
         o.p99_speed = st.p99_speed;
         o.neighbours_max = o.neighbours_max.max(st.neighbours_max);
@@ -539,8 +540,8 @@ fn write_reports(results: &[Outcome], out: &Path) -> Result<()> {
         "# freshet stress\n\nCriteria: no NaN; no particle in an obstacle, a NoData cell or outside \
          the domain; ledger ≤ 1e-6; neighbours ≤ 2π (h_max/Δx)² (twice the lattice count within \
          h_max: only clumping breaks it); lakes: max speed ≤ 1e-2 m/s, p99 ≤ 1e-3 m/s and energy \
-         growth ≤ 1e-6 at 300 s; flows: max speed ≤ √(2g relief) + 2√(g d_max) + inflow and \
-         start speeds, energy growth ≤ 1 % without a source; the stiff fixed dt must be refused \
+         growth ≤ 1e-6 at 300 s; flows: max speed at any step ≤ √(2g relief) + 2√(g d_max) + \
+         inflow and start speeds, energy growth ≤ 1 % without a source; the stiff fixed dt must be refused \
          before the first step.\n\n\
          | case | backend | pass | particles | max speed | bound | p99 | ledger | energy growth | \
          neighbours (bound) | h min–max | wall s | note |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",

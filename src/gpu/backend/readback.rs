@@ -218,6 +218,7 @@ impl GpuBackend {
             emitted: c.emitted,
             removed: c.removed,
             merged: c.merged,
+            peak_speed: c.peak_speed,
             volume_initial: c.vol_initial,
             volume_in: c.vol_in,
             volume_out: c.vol_out,

@@ -134,6 +134,10 @@ impl GpuBackend {
                 .record_end(&mut pass, self.res.bind(1), n as u32, MAX_DIM);
         }
         let (c, _) = self.read_control(enc, 0)?;
+        self.clock.peak_speed = self
+            .clock
+            .peak_speed
+            .max(f32::from_bits(c.peak_bits) as f64);
         self.grid_cells = grid_cells_after(&c);
         self.parity = 1;
         self.n_alive = c.batch.n_alive;
@@ -367,6 +371,10 @@ impl GpuBackend {
         self.removed_seen = c.removed;
         self.clock.merged += (c.merged_total - self.merged_seen) as u64;
         self.merged_seen = c.merged_total;
+        self.clock.peak_speed = self
+            .clock
+            .peak_speed
+            .max(f32::from_bits(c.peak_bits) as f64);
         let units = ((c.removed_hi as u64) << 32) | c.removed_lo as u64;
         self.clock.vol_out += (units - self.removed_units_seen) as f64
             * self.params.mass_unit as f64
