@@ -790,6 +790,8 @@ pub fn feature_constants(f: &Features) -> Vec<(&'static str, f64)> {
         ("AIRBORNE", b(f.airborne)),
         ("NODATA", b(f.nodata)),
         ("EDGES", b(f.closed_edges)),
+        ("MERGE", b(f.merge_light.is_some())),
+        ("MERGE_LIGHT", f.merge_light.unwrap_or(0.0) as f64),
     ]
 }
 
@@ -809,6 +811,8 @@ pub struct Features {
     pub airborne: bool,
     pub nodata: bool,
     pub closed_edges: bool,
+    /// The heaviest particle that may be absorbed (`cpu::merge`), where any can be.
+    pub merge_light: Option<f32>,
 }
 
 /// One entry point of a pass, with its workgroup width.

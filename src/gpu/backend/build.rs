@@ -180,7 +180,12 @@ impl EmissionPlan {
     }
 }
 
-fn features(prm: &SimParams, tables: &Tables, parts: &Particles) -> Features {
+fn features(
+    prm: &SimParams,
+    tables: &Tables,
+    parts: &Particles,
+    merge_light: Option<f64>,
+) -> Features {
     Features {
         kernel: prm.kernel,
         smoothing: prm.smoothing,
@@ -195,6 +200,7 @@ fn features(prm: &SimParams, tables: &Tables, parts: &Particles) -> Features {
         airborne: parts.z.iter().any(|z| !z.is_nan()),
         nodata: tables.has_nodata,
         closed_edges: prm.open_edges != 15,
+        merge_light: merge_light.map(|m| m as f32),
     }
 }
 
@@ -304,11 +310,7 @@ impl GpuBackend {
             .map_err(|e| Error::bad(format!("{e} (adapter {})", ctx.describe())))?;
         let layouts = Layouts::new(&ctx)?;
         let res = Resident::new(&ctx, &layouts, sizes, &params, &tables.data(&plan.table))?;
-        let mut c = feature_constants(&features(&prm, &tables, &parts));
-        if let Some(rule) = merge {
-            c.push(("MERGE", 1.0));
-            c.push(("MERGE_LIGHT", rule.light as f32 as f64));
-        }
+        let c = feature_constants(&features(&prm, &tables, &parts, merge.map(|m| m.light)));
         let passes = Passes {
             sort: SortPass::new(&ctx, &layouts, &c)?,
             density: DensityPass::new(&ctx, &layouts, &c)?,
