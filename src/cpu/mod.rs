@@ -153,7 +153,8 @@ impl CpuBackend {
         Ok(b)
     }
 
-    /// Raises `Clock::peak_speed` to the fastest sheet particle now.
+    /// Raises `Clock::peak_speed` to the fastest sheet particle now (the initial state; each
+    /// step's closing kick raises it as it goes).
     fn note_peak_speed(&mut self) {
         for i in 0..self.parts.pos.len() {
             if self.on_sheet(i) {
@@ -563,10 +564,10 @@ impl CpuBackend {
                     );
                 }
                 self.parts.vel[i] = v;
+                self.clock.peak_speed = self.clock.peak_speed.max(v.length());
             }
         }
         self.copy_to_ghosts();
-        self.note_peak_speed();
         self.clock.t += dt;
         self.clock.step += 1;
         self.clock.dt_last = dt;

@@ -443,7 +443,7 @@ fn drive(b: &mut dyn Backend, scene: &Scene, case: &Case, o: &mut Outcome) -> Re
         // between two frames counts).
         o.max_speed = match case.expect {
             Expect::Rest { .. } => st.max_speed,
-            _ => o.max_speed.max(st.peak_speed),
+            _ => st.peak_speed,
         };
         o.p99_speed = st.p99_speed;
         o.neighbours_max = o.neighbours_max.max(st.neighbours_max);

@@ -63,6 +63,12 @@ impl GpuBackend {
         q.write_buffer(&s.ids, 4 * at as u64, bytemuck::cast_slice(&parts.id));
     }
 
+    /// Raises `Clock::peak_speed` to the device's fastest sheet particle since the upload.
+    fn take_peak_speed(&mut self, c: &Control) {
+        let device = f32::from_bits(c.peak_bits) as f64;
+        self.clock.peak_speed = self.clock.peak_speed.max(device);
+    }
+
     /// Replaces the device state with `parts` (any order) and sorts it once.
     pub(super) fn upload(&mut self, parts: &Particles) -> Result<()> {
         let n = parts.len();
@@ -134,10 +140,7 @@ impl GpuBackend {
                 .record_end(&mut pass, self.res.bind(1), n as u32, MAX_DIM);
         }
         let (c, _) = self.read_control(enc, 0)?;
-        self.clock.peak_speed = self
-            .clock
-            .peak_speed
-            .max(f32::from_bits(c.peak_bits) as f64);
+        self.take_peak_speed(&c);
         self.grid_cells = grid_cells_after(&c);
         self.parity = 1;
         self.n_alive = c.batch.n_alive;
@@ -371,10 +374,7 @@ impl GpuBackend {
         self.removed_seen = c.removed;
         self.clock.merged += (c.merged_total - self.merged_seen) as u64;
         self.merged_seen = c.merged_total;
-        self.clock.peak_speed = self
-            .clock
-            .peak_speed
-            .max(f32::from_bits(c.peak_bits) as f64);
+        self.take_peak_speed(&c);
         let units = ((c.removed_hi as u64) << 32) | c.removed_lo as u64;
         self.clock.vol_out += (units - self.removed_units_seen) as f64
             * self.params.mass_unit as f64
