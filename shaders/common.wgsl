@@ -215,9 +215,10 @@ struct Control {
 @group(0) @binding(27) var nb_pos_out: texture_storage_2d<rgba32float, write>;
 @group(0) @binding(28) var nb_pm_out: texture_storage_2d<rgba32float, write>;
 @group(0) @binding(29) var nb_vr_out: texture_storage_2d<rgba32float, write>;
-// The cell view: per grid bin, (first slot, largest h's bits, -, -); the scan's add_offsets writes
-// (start, 0) for every bin, forces_views (start, largest h) for the sheet's cells after density.
-// It holds exactly what cell_start and the cell words hold, as a texture (same layout as above).
+// The cell view: per grid bin, (first slot, the largest h of the cell's block as bits, -, -); the
+// scan's add_offsets writes (start, 0) for every bin, forces_cells (start, block's largest h)
+// for the grid's cells after density. Its first slots are cell_start's, as a texture (same
+// layout as above).
 @group(0) @binding(30) var cell_view: texture_2d<u32>;
 @group(0) @binding(31) var cell_view_out: texture_storage_2d<rgba32uint, write>;
 const NB_WIDTH: u32 = 2048u;
@@ -248,6 +249,12 @@ fn is_finite(x: f32) -> bool {
 // Linear invocation index of a 64-wide dispatch that may be spread over two dimensions.
 fn linear(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return gid.x + gid.y * nwg.x * 64u;
+}
+
+// Per-cell passes stride over the cells (the host sizes their dispatch from the last grid it
+// read back; a larger grid is still covered, by more strides).
+fn stride(nwg: vec3<u32>) -> u32 {
+    return nwg.x * nwg.y * 64u;
 }
 
 fn kernel_w(r: f32, h: f32) -> f32 {
@@ -420,13 +427,6 @@ fn image(e: u32, p: vec2<f32>, reach: f32) -> vec4<f32> {
     return m;
 }
 
-fn n_images() -> u32 {
-    if (EDGES) {
-        return 9u;
-    }
-    return 1u;
-}
-
 // Neighbour loops visit the cells within REACH of a point's cell: cells are 1/REACH of the
 // search radius, which bounds every h (smaller cells, fewer candidates to reject).
 const REACH: i32 = 2;
@@ -484,43 +484,97 @@ struct Row {
     image: u32,
 }
 
-// Rows to search around x: a point away from every closed edge has no mirror images.
-fn search_rows(x: vec2<f32>) -> u32 {
-    let r = radius();
-    if (!EDGES || (x.x >= r && x.x <= prm.width - r && x.y >= r && x.y <= prm.height - r)) {
-        return ROWS;
+// The mirror images a search around x may need, as two 3-bit sets (bit ex of the low three,
+// bit ey of the next: 0 the point itself, 1 west or south, 2 east or north): those of the
+// closed edges within the search radius (and image()'s slack) of x. A search visits only these,
+// in the order of e = ex + 3 ey, so its sums are those over all nine, bit for bit.
+fn image_set(x: vec2<f32>) -> u32 {
+    var xs = 1u;
+    var ys = 1u;
+    if (EDGES) {
+        let r = radius() * (1.0 + 1e-5) + 1e-6 * (prm.width + prm.height);
+        if (!edge_open(WEST) && x.x < r) {
+            xs |= 2u;
+        }
+        if (!edge_open(EAST) && x.x > prm.width - r) {
+            xs |= 4u;
+        }
+        if (!edge_open(SOUTH) && x.y < r) {
+            ys |= 2u;
+        }
+        if (!edge_open(NORTH) && x.y > prm.height - r) {
+            ys |= 4u;
+        }
     }
-    return n_images() * ROWS;
+    return xs | (ys << 3u);
 }
 
-// Row k of the search around x (rows of an image that does not exist are empty).
+// The n-th member of a 3-bit image set (bit 0, the point itself, is always a member).
+fn nth_image(images: u32, n: u32) -> u32 {
+    if (n == 0u) {
+        return 0u;
+    }
+    if (n == 1u) {
+        return firstTrailingBit(images & 6u);
+    }
+    return 2u;
+}
+
+// Image e of the m-th member of an image set.
+fn image_of(images: u32, m: u32) -> u32 {
+    let nx = countOneBits(images & 7u);
+    return nth_image(images & 7u, m % nx) + 3u * nth_image(images >> 3u, m / nx);
+}
+
+// The search radius inflated past f32 rounding of r (relative) and of the cell arithmetic,
+// whose error grows with the coordinates (absolute: a few ulps of the domain's extent).
+fn inflated(reach: f32) -> f32 {
+    return reach * (1.0 + 1e-5) + 1e-6 * (prm.width + prm.height);
+}
+
+// Grid rows per image that a search of radius `reach` visits: the rows its disc can reach,
+// at most ROWS (the disc of radius() spans them all).
+fn rows_within(reach: f32) -> u32 {
+    return min(u32(2.0 * inflated(reach) / sgrid.cell) + 2u, ROWS);
+}
+
+// Rows to search around x for neighbours closer than `reach`: rows_within(reach) for each of
+// its image set's members.
+fn search_rows(x: vec2<f32>, reach: f32) -> u32 {
+    let images = image_set(x);
+    return countOneBits(images & 7u) * countOneBits(images >> 3u) * rows_within(reach);
+}
+
+// Row k of the search around x (rows of an image that does not exist are empty), over all
+// of its images.
 fn search_row(x: vec2<f32>, k: u32) -> Row {
     return search_row_within(x, k, radius());
 }
 
-// Row k of the search for neighbours closer than `reach` (at most radius()): the row's columns
-// are clipped to the disc of that radius (and an image farther than it from its edge is
-// skipped), so a small h visits few cells. Only candidates at r ≥ reach are left out, and the
-// rest keep their order: sums over r < reach are those of the full 5 × 5 block, bit for bit.
+// Row k of the search for neighbours closer than `reach` (at most radius()): an image's rows
+// start at the lowest its disc reaches, and the row's columns are clipped to the disc (an
+// image farther than `reach` from its edge is skipped), so a small h visits few cells. Only
+// candidates at r ≥ reach are left out, and the rest keep their order: sums over r < reach
+// are those of the full 5 × 5 block, bit for bit.
 fn search_row_within(x: vec2<f32>, k: u32, reach: f32) -> Row {
-    let e = k / ROWS;
-    // Inflated past f32 rounding of r (relative) and of the cell arithmetic, whose error grows
-    // with the coordinates (absolute: a few ulps of the domain's extent).
+    let per_image = rows_within(reach);
+    let e = image_of(image_set(x), k / per_image);
     let slack = 1e-6 * (prm.width + prm.height);
-    let rr = reach * (1.0 + 1e-5) + slack;
+    let rr = inflated(reach);
     let im = image(e, x, rr);
     if (im.x == 0.0) {
         return Row(x, vec2<f32>(1.0), vec2<f32>(0.0), vec2<u32>(0u), e);
     }
     let q = im.xy * x + im.zw;
     let c = cell_of(q);
-    let cy = c.y + i32(k % ROWS) - REACH;
     let cell = sgrid.cell;
+    let lowest = max(i32(floor((q.y - rr) / cell)) - sgrid.gy0, c.y - REACH);
+    let cy = lowest + i32(k % per_image);
     // Distance from q to the row's band of y (its place in the domain), then the half-width
     // of the disc there.
     let ay = cy + sgrid.gy0;
     let gap = max(max(f32(ay) * cell - q.y, q.y - f32(ay + 1) * cell), 0.0);
-    if (gap >= rr) {
+    if (gap >= rr || cy > c.y + REACH) {
         return Row(q, im.xy, im.zw, vec2<u32>(0u), e);
     }
     let w = sqrt(rr * rr - gap * gap) * (1.0 + 1e-5) + slack;
@@ -533,7 +587,7 @@ fn search_row_within(x: vec2<f32>, k: u32, reach: f32) -> Row {
 // and its speed-weighted twin at any point (probes, the surface under falling water).
 fn gather_mass(x: vec2<f32>) -> vec2<f32> {
     var s = vec2<f32>(0.0);
-    for (var k = 0u; k < search_rows(x); k++) {
+    for (var k = 0u; k < search_rows(x, radius()); k++) {
         let row = search_row(x, k);
         for (var j = row.span.x; j < row.span.y; j++) {
             let r = distance(row.q, pv[j].xy);

@@ -9,30 +9,59 @@ var<private> evaluations: u32;
 var<private> visited: u32;
 var<private> accepted: u32;
 
-// (Σ m_j W, Σ m_j ∂W/∂h, Σ V_k W, Σ V_k ∂W/∂h) at x for support h.
-fn sums(x: vec2<f32>, h: f32) -> vec4<f32> {
-    var s = vec4<f32>(0.0);
-    let sup = support(h);
-    for (var k = 0u; k < search_rows(x); k++) {
-        let row = search_row_within(x, k, h);
-        if (COUNT) {
-            visited += row.span.y - row.span.x;
-        }
-        for (var j = row.span.x; j < row.span.y; j++) {
-            let c = textureLoad(nb_pos, nb_texel(j), 0);
-            let r = distance(row.q, c.xy);
-            if (r < h) {
-                s += vec4<f32>(c.z * w_dwdh(r, sup), 0.0, 0.0);
-                if (COUNT) {
-                    accepted += 1u;
-                }
+// The row spans of a point without mirror images, found once for a search radius `spans_reach`
+// (0 before the first) and reused by every evaluation whose h is within it: a span clipped to
+// a larger radius holds the same candidates within h, in the same order.
+var<private> spans: array<vec2<u32>, ROWS>;
+var<private> spans_reach: f32;
+var<private> spans_rows: u32;
+
+// `sum` plus (m_j W, m_j ∂W/∂h) of each slot of one row span in turn, at q for support h (one
+// running sum over the rows, so the additions keep their order).
+fn span_sums(sum: vec2<f32>, q: vec2<f32>, span: vec2<u32>, h: f32, sup: Support) -> vec2<f32> {
+    var s = sum;
+    if (COUNT) {
+        visited += span.y - span.x;
+    }
+    for (var j = span.x; j < span.y; j++) {
+        let c = textureLoad(nb_pos, nb_texel(j), 0);
+        let r = distance(q, c.xy);
+        if (r < h) {
+            s += c.z * w_dwdh(r, sup);
+            if (COUNT) {
+                accepted += 1u;
             }
         }
     }
-    if (BOUNDARY) {
-        s = vec4<f32>(s.xy, boundary_sums(x, h));
-    }
     return s;
+}
+
+// (Σ m_j W, Σ m_j ∂W/∂h, Σ V_k W, Σ V_k ∂W/∂h) at x for support h.
+fn sums(x: vec2<f32>, h: f32) -> vec4<f32> {
+    var s = vec2<f32>(0.0);
+    let sup = support(h);
+    if (image_set(x) == 9u) {
+        if (!(h <= spans_reach)) {
+            // A little over h, so that a converged Newton step's h is within it.
+            spans_reach = min(h * (1.0 + 2.0 * prm.newton_tol), radius());
+            spans_rows = rows_within(spans_reach);
+            for (var k = 0u; k < spans_rows; k++) {
+                spans[k] = search_row_within(x, k, spans_reach).span;
+            }
+        }
+        for (var k = 0u; k < spans_rows; k++) {
+            s = span_sums(s, x, spans[k], h, sup);
+        }
+    } else {
+        for (var k = 0u; k < search_rows(x, h); k++) {
+            let row = search_row_within(x, k, h);
+            s = span_sums(s, row.q, row.span, h, sup);
+        }
+    }
+    if (BOUNDARY) {
+        return vec4<f32>(s, boundary_sums(x, h));
+    }
+    return vec4<f32>(s, 0.0, 0.0);
 }
 
 // ρ(h) and ∂ρ/∂h, boundaries included.
@@ -80,6 +109,7 @@ fn density(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
 // ρ, h and Ω of sheet particle i, stored in mr; returns h.
 fn solve(i: u32) -> f32 {
     let x = pv[i].xy;
+    spans_reach = 0.0;
     let m = mr[i].x;
     // h = h0 (ρ0/ρ)^½ with ρ0 = m/A, A the rest area kept in ax.w (Particles::area).
     let h0_rho0 = prm.h0 * prm.h0 * m / ax[i].w;

@@ -13,8 +13,49 @@ fn wave_speed(rho: f32) -> f32 {
     return sqrt(prm.gravity * max(rho / prm.water_density, 0.0));
 }
 
-// The pair loop's neighbour views of the sheet after the density pass, and the largest h of each
-// of its cells in the cell view (common.wgsl):
+// The cell view for the pair loop, per grid cell: (first slot, the largest h of the
+// (2 REACH + 1)² block of cells around it as bits, -, -), from the cells' largest h, which are
+// final once the density dispatch has ended. A particle's searches, its mirror images' included, visit only cells of its own
+// cell's block, so max(h_i, the block's h) bounds max(h_i, h_j) over every candidate j. The
+// block's maximum is taken in two passes, along the row and then down the column, through the
+// cells' scatter cursors (spent after the sort).
+@compute @workgroup_size(64)
+fn forces_cell_rows(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    if (ctl.running == 0u) {
+        return;
+    }
+    load_grid();
+    let nx = i32(sgrid.nx);
+    for (var c = linear(gid, nwg); c < ctl.ncells; c += stride(nwg)) {
+        let cx = i32(c % sgrid.nx);
+        let row = c - u32(cx);
+        var most = 0u;
+        for (var x = max(cx - REACH, 0); x <= min(cx + REACH, nx - 1); x++) {
+            most = max(most, atomicLoad(&cells[row + u32(x)]));
+        }
+        atomicStore(&cells[prm.max_cells + 2u + c], most);
+    }
+}
+
+@compute @workgroup_size(64)
+fn forces_cells(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    if (ctl.running == 0u) {
+        return;
+    }
+    load_grid();
+    let ny = i32(sgrid.ny);
+    for (var c = linear(gid, nwg); c < ctl.ncells; c += stride(nwg)) {
+        let cx = c % sgrid.nx;
+        let cy = i32(c / sgrid.nx);
+        var block = 0u;
+        for (var y = max(cy - REACH, 0); y <= min(cy + REACH, ny - 1); y++) {
+            block = max(block, atomicLoad(&cells[prm.max_cells + 2u + u32(y) * sgrid.nx + cx]));
+        }
+        textureStore(cell_view_out, nb_texel(c), vec4<u32>(cell_start[c], block, 0u, 0u));
+    }
+}
+
+// The pair loop's neighbour views of the sheet after the density pass (common.wgsl):
 // (x, y, m, h) and (vx, vy, ρ, w), w what the pair term needs of a neighbour: η (the bed under it
 // plus its depth, which the loop would otherwise sample from the terrain per pair) for the
 // balanced bed, Ω otherwise.
@@ -24,13 +65,9 @@ fn forces_views(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     if (ctl.running == 0u || i >= ctl.n_sheet) {
         return;
     }
-    load_grid();
     let p = pv[i];
     let m = mr[i];
     textureStore(nb_pm_out, nb_texel(i), vec4<f32>(p.xy, m.x, m.z));
-    // Its cell's largest h, now final; every particle of the cell writes the same texel.
-    let c = cell_index(p.xy);
-    textureStore(cell_view_out, nb_texel(c), vec4<u32>(cell_start[c], atomicLoad(&cells[c]), 0u, 0u));
     var w = m.w;
     if (PRESSURE == 0u && BED >= 1u) {
         w = height_at(p.xy) + m.y / prm.water_density;
@@ -111,10 +148,13 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     // Across a closed edge the pair term is computed for particle i reflected (row.q, row.s vi)
     // and reflected back (row.s ·).
     // A pair interacts within max(h_i, h_j): within this step's largest h (the density pass
-    // has just reduced it), and, row by row, within the largest h of the row's cells.
-    let reach = bitcast<f32>(atomicLoad(&ctl.hmax_bits));
-    for (var k = 0u; k < search_rows(pi); k++) {
-        let row = pair_row(pi, hi, k, reach);
+    // has just reduced it) and within the largest h of the cells the search visits (its
+    // cell's block, forces_cells). Only pairs at r ≥ max(h_i, h_j) are left out, so the sums
+    // are those of the full search, bit for bit.
+    let block = bitcast<f32>(textureLoad(cell_view, nb_texel(cell_index(pi)), 0).y);
+    let reach = min(max(hi, block), bitcast<f32>(atomicLoad(&ctl.hmax_bits)));
+    for (var k = 0u; k < search_rows(pi, reach); k++) {
+        let row = search_row_within(pi, k, reach);
         let vq = row.s * vi;
         var b = vec2<f32>(0.0, 0.0);
         var row_offset = vec2<f32>(0.0);
@@ -244,23 +284,6 @@ fn wall_gradient(x: vec2<f32>, h: f32) -> vec2<f32> {
         }
     }
     return s;
-}
-
-// Row k of the pair search around x for a particle of support hi: the row clipped to the disc
-// of `reach`, then to the disc of max(hi, the largest h among the row's cells). Only pairs at
-// r ≥ max(h_i, h_j) are left out, so the sum is the full search's, bit for bit.
-fn pair_row(x: vec2<f32>, hi: f32, k: u32, reach: f32) -> Row {
-    let row = search_row_within(x, k, reach);
-    if (row.span.x >= row.span.y) {
-        return row;
-    }
-    let c = cell_of(row.q);
-    let cy = c.y + i32(k % ROWS) - REACH;
-    var hmax = hi;
-    for (var cx = max(c.x - REACH, 0); cx <= min(c.x + REACH, i32(sgrid.nx) - 1); cx++) {
-        hmax = max(hmax, bitcast<f32>(textureLoad(cell_view, nb_texel(u32(cy) * sgrid.nx + u32(cx)), 0).y));
-    }
-    return search_row_within(x, k, min(hmax, reach));
 }
 
 // Boundary particles and the bed slope, after the pair sums (the same order of additions as

@@ -29,12 +29,6 @@ fn key_of(slot: u32) -> u32 {
     return cell_index(pv[slot].xy);
 }
 
-// The per-cell passes stride over the cells (the host sizes their dispatch from the last
-// grid it read back; a larger grid is still covered, by more strides).
-fn stride(nwg: vec3<u32>) -> u32 {
-    return nwg.x * nwg.y * 64u;
-}
-
 // An empty extent (lo > hi), as `grid` leaves Control's for the next step (the host's
 // EMPTY_BOUNDS).
 const EMPTY_LO: i32 = 1 << 30u;

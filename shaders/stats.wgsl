@@ -42,7 +42,7 @@ fn identity(q: u32) -> f32 {
 
 fn neighbour_count(x: vec2<f32>, h: f32) -> u32 {
     var n = 0u;
-    for (var k = 0u; k < search_rows(x); k++) {
+    for (var k = 0u; k < search_rows(x, h); k++) {
         let row = search_row_within(x, k, h);
         for (var j = row.span.x; j < row.span.y; j++) {
             let r = distance(row.q, pv[j].xy);

@@ -713,3 +713,64 @@ fn without_xdg_runtime_dir_mesa_stays_quiet() {
     let left: Vec<_> = std::fs::read_dir(&tmp).unwrap().collect();
     assert!(left.is_empty(), "left behind: {left:?}");
 }
+
+/// The real-scene bench explains its GPU step at the end time as the standard bench does (its
+/// pass groups, the neighbour census, the bandwidth bound) and gives both backends' throughput;
+/// the CPU row has no passes.
+#[test]
+fn the_scene_bench_explains_its_gpu_step() {
+    if !common::gpu_available() {
+        return;
+    }
+    let scene = common::scenes_dir().join("obstacles.toml");
+    let dir = tempfile::tempdir().unwrap();
+    let o = freshet(
+        &[
+            "bench",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--until",
+            "1",
+            "--backend",
+            "gpu,cpu",
+            "--json",
+        ],
+        dir.path(),
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON report");
+    let rows = report["rows"].as_array().unwrap();
+    let row = |b: &str| rows.iter().find(|r| r["backend"] == b).expect(b);
+    let gpu = row("gpu");
+    let passes = gpu["passes"].as_array().unwrap();
+    let names: Vec<&str> = passes.iter().map(|p| p["pass"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "kick + drift",
+            "sort + reorder",
+            "density",
+            "forces",
+            "kick"
+        ]
+    );
+    assert!(passes.iter().all(|p| p["wall_ms"].as_f64().unwrap() > 0.0));
+    let census = &gpu["census"];
+    let (visited, accepted) = (
+        census["forces_visited"].as_f64().unwrap(),
+        census["forces_accepted"].as_f64().unwrap(),
+    );
+    assert!(accepted > 5.0 && visited >= accepted, "{census}");
+    assert!(census["density_evaluations"].as_f64().unwrap() >= 1.0);
+    assert!(gpu["reference_bound"][0].as_f64().unwrap() > 0.0);
+    assert_eq!(gpu["particles_end"], 2400);
+    let cpu = row("cpu");
+    assert!(cpu["passes"].as_array().unwrap().is_empty());
+    assert!(cpu["census"].is_null());
+    assert!(report["gpu_over_cpu"].as_f64().unwrap() > 0.0);
+}

@@ -165,30 +165,50 @@ pub fn run_one(choice: BackendChoice, n: u64, steps: u64) -> Result<BenchRow> {
         row.gpu_bytes = bytes;
         row.gpu_bytes_per_particle = per;
         row.adapter = g.adapter();
-        let times = g.profile(5)?;
-        let census = g.census()?;
-        let model = traffic::traffic(&census);
-        let total: f64 = model.iter().map(|t| t.streamed_bytes).sum();
-        let gathered: f64 = model.iter().map(|t| t.gathered_bytes).sum();
-        let bw = traffic::REFERENCE_BYTES_PER_S;
-        row.reference_bound = Some((bw / total, bw / (total + gathered)));
-        row.passes = times
-            .iter()
-            .map(|t| {
-                let m = model.iter().find(|m| m.pass == t.name);
-                PassRow {
-                    pass: t.name.to_string(),
-                    wall_ms: t.wall_ms,
-                    device_ms: t.device_ms,
-                    streamed_bytes_per_particle: m.map_or(0.0, |m| m.streamed_bytes),
-                    gathered_bytes_per_particle: m.map_or(0.0, |m| m.gathered_bytes),
-                    reference_ms: m.map_or((0.0, 0.0), |m| m.reference_ms(particles)),
-                }
-            })
-            .collect();
-        row.census = Some(census);
+        let explained = explain(g, particles)?;
+        row.passes = explained.passes;
+        row.census = Some(explained.census);
+        row.reference_bound = Some(explained.reference_bound);
     }
     Ok(row)
+}
+
+/// What `freshet bench` says of a GPU backend's step in its current state: each pass group's
+/// time, the neighbour census and the traffic model's figures at the reference bandwidth.
+struct Explained {
+    passes: Vec<PassRow>,
+    census: crate::gpu::Census,
+    reference_bound: (f64, f64),
+}
+
+/// Profiles the backend's passes in its current state (`particles` live) and takes a census
+/// step: the state moves on by one step, so a bench, not a run, comes after it.
+fn explain(g: &mut GpuBackend, particles: u64) -> Result<Explained> {
+    let times = g.profile(5)?;
+    let census = g.census()?;
+    let model = traffic::traffic(&census);
+    let total: f64 = model.iter().map(|t| t.streamed_bytes).sum();
+    let gathered: f64 = model.iter().map(|t| t.gathered_bytes).sum();
+    let bw = traffic::REFERENCE_BYTES_PER_S;
+    let passes = times
+        .iter()
+        .map(|t| {
+            let m = model.iter().find(|m| m.pass == t.name);
+            PassRow {
+                pass: t.name.to_string(),
+                wall_ms: t.wall_ms,
+                device_ms: t.device_ms,
+                streamed_bytes_per_particle: m.map_or(0.0, |m| m.streamed_bytes),
+                gathered_bytes_per_particle: m.map_or(0.0, |m| m.gathered_bytes),
+                reference_ms: m.map_or((0.0, 0.0), |m| m.reference_ms(particles)),
+            }
+        })
+        .collect();
+    Ok(Explained {
+        passes,
+        census,
+        reference_bound: (bw / total, bw / (total + gathered)),
+    })
 }
 
 pub fn cmd_bench(
@@ -207,7 +227,12 @@ pub fn cmd_bench(
                     "{:<5} {:>9} particles {:>4} steps {:>8.3} s {:>12.4e} particle-steps/s  {}",
                     r.backend, r.particles, r.steps, r.wall_s, r.particle_steps_per_s, r.adapter
                 );
-                print_explained(&r);
+                print_explained(
+                    &r.passes,
+                    r.census.as_ref(),
+                    r.reference_bound,
+                    r.particle_steps_per_s,
+                );
                 if r.gpu_bytes > 0 {
                     println!(
                         "        GPU memory {:.1} MiB, {:.0} B/particle, {:.4} readbacks/step",
@@ -265,15 +290,21 @@ pub(crate) fn emit_report(report: &impl Serialize, json: bool, out: Option<&Path
 }
 
 /// The GPU row's passes, census and reference bound, as the table prints them.
-fn print_explained(r: &BenchRow) {
-    if r.passes.is_empty() {
+/// The per-pass table, the census and the bandwidth bound of a GPU row (nothing for the CPU).
+fn print_explained(
+    passes: &[PassRow],
+    census: Option<&crate::gpu::Census>,
+    bound: Option<(f64, f64)>,
+    measured: f64,
+) {
+    if passes.is_empty() {
         return;
     }
     println!(
         "        {:<26} {:>9} {:>9} {:>9} {:>9} {:>10}",
         "pass (ms/step)", "wall", "device", "B/p read", "B/p gath", "H100 ms"
     );
-    for p in &r.passes {
+    for p in passes {
         let device = p.device_ms.map_or("-".to_string(), |d| format!("{d:.3}"));
         println!(
             "        {:<26} {:>9.3} {:>9} {:>9.0} {:>9.0} {:>4.3}–{:.3}",
@@ -286,7 +317,7 @@ fn print_explained(r: &BenchRow) {
             p.reference_ms.1
         );
     }
-    if let Some(c) = &r.census {
+    if let Some(c) = census {
         println!(
             "        neighbours per particle: density {:.2} evaluations × {:.1} visited / {:.1} accepted ({:.0} %); forces {:.1} visited / {:.1} accepted ({:.0} %)",
             c.density_evaluations,
@@ -298,13 +329,13 @@ fn print_explained(r: &BenchRow) {
             100.0 * c.forces_accepted / c.forces_visited.max(1e-9)
         );
     }
-    if let Some((lo, hi)) = r.reference_bound {
+    if let Some((lo, hi)) = bound {
         println!(
             "        bandwidth bound on {}: {:.3e} particle-steps/s (streamed only), {:.3e} (every gather from memory); measured {:.3e}",
             traffic::REFERENCE_GPU,
             lo,
             hi,
-            r.particle_steps_per_s
+            measured
         );
     }
 }

@@ -1,9 +1,12 @@
 //! `freshet bench --scene FILE --until T`: the backends on a real scene, in one run, from its
 //! start to simulated time T (inflows, obstacles and all). Throughput is Σ (live particles ×
-//! steps) over the run, taken per output interval, over the wall time of the stepping.
+//! steps) over the run, taken per output interval, over the wall time of the stepping. The GPU
+//! row then explains the step at T as the standard bench does (passes, census, bound).
 
+use super::{explain, print_explained, PassRow, Subject};
 use crate::backend::{make_backend, BackendChoice};
 use crate::error::{Error, Result};
+use crate::gpu::GpuBackend;
 use crate::scene::Scene;
 use serde::Serialize;
 use std::path::Path;
@@ -22,6 +25,11 @@ pub struct SceneRow {
     /// Steps per second of the stepping (the paper's Table 3 figure).
     pub steps_per_s: f64,
     pub build_s: f64,
+    /// GPU: the pass groups of a step at `sim_time` (each repeated alone), its neighbour census
+    /// and the whole step's bound at the reference bandwidth, as in the standard bench.
+    pub passes: Vec<PassRow>,
+    pub census: Option<crate::gpu::Census>,
+    pub reference_bound: Option<(f64, f64)>,
 }
 
 #[derive(Debug, Serialize)]
@@ -34,9 +42,13 @@ pub struct SceneReport {
 
 fn run_one(scene: &Scene, choice: BackendChoice, until: f64) -> Result<SceneRow> {
     let t0 = Instant::now();
-    let mut b = make_backend(scene, choice)?;
+    let mut subject = match choice {
+        BackendChoice::Gpu => Subject::Gpu(Box::new(GpuBackend::new(scene)?)),
+        other => Subject::Other(make_backend(scene, other)?),
+    };
     let build_s = t0.elapsed().as_secs_f64();
     let fail = |e: crate::backend::Instability| Error::run(format!("bench: {e}"));
+    let b = subject.backend();
     let start = b.stats()?.active;
     let chunk = scene.spec.time.output_every.min(until).max(1e-9);
     let (mut work, mut wall, mut t) = (0.0, 0.0, 0.0);
@@ -50,18 +62,29 @@ fn run_one(scene: &Scene, choice: BackendChoice, until: f64) -> Result<SceneRow>
         work += b.stats()?.active as f64 * (b.steps() - s0) as f64;
     }
     let name = b.name();
-    Ok(SceneRow {
+    let (steps, end) = (b.steps(), b.stats()?.active);
+    let mut row = SceneRow {
         backend: crate::backend::short_name(&name).to_string(),
         adapter: name,
         sim_time: until,
-        steps: b.steps(),
+        steps,
         particles_start: start,
-        particles_end: b.stats()?.active,
+        particles_end: end,
         wall_s: wall,
         particle_steps_per_s: work / wall.max(1e-12),
-        steps_per_s: b.steps() as f64 / wall.max(1e-12),
+        steps_per_s: steps as f64 / wall.max(1e-12),
         build_s,
-    })
+        passes: vec![],
+        census: None,
+        reference_bound: None,
+    };
+    if let Subject::Gpu(g) = &mut subject {
+        let explained = explain(g, end)?;
+        row.passes = explained.passes;
+        row.census = Some(explained.census);
+        row.reference_bound = Some(explained.reference_bound);
+    }
+    Ok(row)
 }
 
 pub fn cmd_scene_bench(
@@ -93,6 +116,12 @@ pub fn cmd_scene_bench(
                 r.steps_per_s,
                 r.particle_steps_per_s,
                 r.adapter
+            );
+            print_explained(
+                &r.passes,
+                r.census.as_ref(),
+                r.reference_bound,
+                r.particle_steps_per_s,
             );
         }
         rows.push(r);

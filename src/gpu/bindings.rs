@@ -207,9 +207,9 @@ mod tests {
                 }
             }
         }
-        // density, forces_views, forces, probe_points, stats_partial, the sort's bounds,
-        // count, scatter, and merge_pick, merge_absorb.
-        assert_eq!(readers, 10);
+        // density, forces_cell_rows, forces_cells, forces, probe_points, stats_partial, the
+        // sort's bounds, count, scatter, and merge_pick, merge_absorb.
+        assert_eq!(readers, 11);
     }
 
     #[test]

@@ -1,13 +1,18 @@
 //! The forces pass (`shaders/forces.wgsl`): accelerations from pressure, bed slope,
 //! dissipation and boundary particles, and the sheet depth under falling water. The twin of
-//! `cpu::forces::acceleration` (`forces_views`, which lays out the neighbours' attributes for
-//! the pair loop, has none: it moves data only).
+//! `cpu::forces::acceleration` (`forces_cell_rows`, `forces_cells` and `forces_views`, which lay
+//! out the cells' search reach and the neighbours' attributes for the pair loop, have none:
+//! they move data only).
 
-use super::resident::{kernels, Bind, Kernel, Layouts};
+use super::resident::{kernels, Bind, Kernel, Layouts, Resident};
 use super::GpuContext;
 use crate::error::Result;
 
 pub struct ForcesPass {
+    /// The cell view: each cell's first slot and its block's largest h (along the rows, then
+    /// down the columns).
+    cell_rows: Kernel,
+    cells: Kernel,
     /// The pair loop's neighbour views of the sheet (common.wgsl), after the density pass.
     views: Kernel,
     /// Pair sums (and the sheet depth under falling water).
@@ -22,20 +27,41 @@ impl ForcesPass {
             ctx,
             "forces.wgsl",
             include_str!("../../shaders/forces.wgsl"),
-            &[("forces_views", 64), ("forces", 64), ("forces_walls", 64)],
+            &[
+                ("forces_cell_rows", 64),
+                ("forces_cells", 64),
+                ("forces_views", 64),
+                ("forces", 64),
+                ("forces_walls", 64),
+            ],
             layouts,
             constants,
         )?
         .into_iter();
-        let mut next = || k.next().expect("three forces kernels");
+        let mut next = || k.next().expect("five forces kernels");
         Ok(ForcesPass {
+            cell_rows: next(),
+            cells: next(),
             views: next(),
             pairs: next(),
             walls: next(),
         })
     }
 
-    pub fn record(&self, pass: &mut wgpu::ComputePass, b: Bind, n: u32, max_dim: u32) {
+    /// Records the pass over at most `n` particles; `cells` sizes the per-cell dispatch as in
+    /// `SortPass::record`.
+    pub fn record(
+        &self,
+        pass: &mut wgpu::ComputePass,
+        b: Bind,
+        res: &Resident,
+        n: u32,
+        cells: u32,
+        max_dim: u32,
+    ) {
+        let cells = cells.min(res.sizes.max_cells);
+        self.cell_rows.dispatch(pass, b, cells, max_dim);
+        self.cells.dispatch(pass, b, cells, max_dim);
         self.views.dispatch(pass, b, n, max_dim);
         self.pairs.dispatch(pass, b, n, max_dim);
         self.walls.dispatch(pass, b, n, max_dim);

@@ -101,9 +101,14 @@ impl GpuBackend {
                 "forces",
                 1,
                 Box::new(|pass: &mut wgpu::ComputePass| {
-                    self.passes
-                        .forces
-                        .record(pass, self.res.bind(p), n, MAX_DIM);
+                    self.passes.forces.record(
+                        pass,
+                        self.res.bind(p),
+                        &self.res,
+                        n,
+                        self.grid_cells,
+                        MAX_DIM,
+                    );
                 }),
             ),
             (

@@ -287,7 +287,8 @@ impl GpuBackend {
         p.sort
             .record(pass, this, &self.res, n, self.grid_cells, MAX_DIM);
         p.density.record(pass, next, n, MAX_DIM);
-        p.forces.record(pass, next, n, MAX_DIM);
+        p.forces
+            .record(pass, next, &self.res, n, self.grid_cells, MAX_DIM);
         p.integrate.record_end(pass, next, n, MAX_DIM);
         1 - parity
     }
