@@ -82,6 +82,12 @@ struct Params {
     out_count: u32,
     zone_first: u32,
     zone_count: u32,
+    // The shape grid (shapes_near): cell size, cells along x and y (0: no shapes), and the
+    // first texel of its words in `geo`.
+    shape_cell: f32,
+    shape_nx: u32,
+    shape_ny: u32,
+    shape_words: u32,
     // Time stepping: fixed dt (0 = adaptive), whether it may be sub-stepped, and a floor on
     // the rate (c + |v|)/h from water that inflows will emit.
     fixed_dt: f32,
@@ -683,6 +689,27 @@ fn shape_contains(s: u32, p: vec2<f32>) -> bool {
     return inside;
 }
 
+// Word k of the shape grid (src/gpu/backend/shape_grid.rs), four to a texel of `geo`.
+fn shape_word(k: u32) -> u32 {
+    let t = geo(prm.shape_words + k / 4u);
+    return u32(t[k % 4u]);
+}
+
+// The word span of the shapes listed for the cell of p: every shape whose bounding box, grown
+// by the guard's clearance, may hold p, in shape order (empty without shapes). A shape test
+// over them is the test over every shape: the others fail their bounding box.
+fn shapes_near(p: vec2<f32>) -> vec2<u32> {
+    if (prm.shape_nx == 0u) {
+        return vec2<u32>(0u);
+    }
+    let c = vec2<i32>(floor(p / prm.shape_cell));
+    let cx = u32(clamp(c.x, 0, i32(prm.shape_nx) - 1));
+    let cy = u32(clamp(c.y, 0, i32(prm.shape_ny) - 1));
+    let cell = cy * prm.shape_nx + cx;
+    let lists = prm.shape_nx * prm.shape_ny + 1u;
+    return vec2<u32>(lists + shape_word(cell), lists + shape_word(cell + 1u));
+}
+
 // How far from an obstacle's outline the guard keeps the water, in spacings
 // (integrate.rs' GUARD_CLEARANCE).
 const GUARD_CLEARANCE: f32 = 0.3;
@@ -772,9 +799,10 @@ fn shape_nearest(s: u32, p: vec2<f32>) -> array<vec2<f32>, 2> {
 // Manning's n at a point: the last friction zone that contains it, else the scene's n.
 fn manning_at(p: vec2<f32>) -> f32 {
     if (ZONES) {
-        for (var k = prm.zone_count; k > 0u; k--) {
-            let s = prm.zone_first + k - 1u;
-            if (shape_contains(s, p)) {
+        let near = shapes_near(p);
+        for (var w = near.y; w > near.x; w--) {
+            let s = shape_word(w - 1u);
+            if (s >= prm.zone_first && s < prm.zone_first + prm.zone_count && shape_contains(s, p)) {
                 return geo(3u * s).w;
             }
         }

@@ -165,12 +165,19 @@ fn kick_drift(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
     var gone = rx.z == 0.0 || ry.z == 0.0;
     if (!gone && GEOMETRY) {
         let clearance = GUARD_CLEARANCE * prm.spacing;
+        let obst_end = prm.obst_first + prm.obst_count;
         var moved = false;
-        for (var k = 0u; k < prm.obst_count; k++) {
-            let s = prm.obst_first + k;
-            if (!shape_box_near(s, np, clearance)) {
+        // The obstacles in order, each against the position the ones before left (as
+        // cpu::integrate::push_out): those listed near it, from the next one on, the list
+        // looked up again after each push.
+        var next = prm.obst_first;
+        var near = shapes_near(np);
+        for (var w = near.x; w < near.y; w++) {
+            let s = shape_word(w);
+            if (s < next || s >= obst_end || !shape_box_near(s, np, clearance)) {
                 continue;
             }
+            next = s + 1u;
             let qn = shape_nearest(s, np);
             if (shape_contains(s, np) || distance(qn[0], np) < clearance) {
                 np = qn[0] + qn[1] * clearance;
@@ -179,14 +186,18 @@ fn kick_drift(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
                 if (vn < 0.0) {
                     v -= vn * qn[1];
                 }
+                near = shapes_near(np);
+                w = near.x - 1u;
             }
         }
         // Pushed into another obstacle (or the same one at a narrow notch), or off the domain:
         // back where it was, as at NoData (cpu::integrate::push_out's caller).
         if (moved) {
             var bad = np.x < 0.0 || np.y < 0.0 || np.x > prm.width || np.y > prm.height;
-            for (var k = 0u; k < prm.obst_count; k++) {
-                bad = bad || shape_contains(prm.obst_first + k, np);
+            let here = shapes_near(np);
+            for (var w = here.x; w < here.y; w++) {
+                let s = shape_word(w);
+                bad = bad || (s >= prm.obst_first && s < obst_end && shape_contains(s, np));
             }
             if (bad) {
                 np = old;
@@ -199,8 +210,10 @@ fn kick_drift(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
         v = -v;
     }
     if (!gone && GEOMETRY) {
-        for (var k = 0u; k < prm.out_count; k++) {
-            if (shape_contains(prm.out_first + k, np)) {
+        let near = shapes_near(np);
+        for (var w = near.x; w < near.y; w++) {
+            let s = shape_word(w);
+            if (s >= prm.out_first && s < prm.out_first + prm.out_count && shape_contains(s, np)) {
                 gone = true;
             }
         }

@@ -39,6 +39,12 @@ pub struct StepParams {
     pub out_count: u32,
     pub zone_first: u32,
     pub zone_count: u32,
+    /// The shape grid (`shapes_near` in common.wgsl): cell size, cells along x and y (0 without
+    /// shapes) and its first texel in the geometry table.
+    pub shape_cell: f32,
+    pub shape_nx: u32,
+    pub shape_ny: u32,
+    pub shape_words: u32,
     pub fixed_dt: f32,
     pub substep: u32,
     pub rate_floor: f32,

@@ -2,6 +2,7 @@
 //! geometry), the scene's features, the sizes and limits, the emission queues, then the device
 //! buffers and pipelines; the initial state is uploaded last.
 
+use super::shape_grid::ShapeGrid;
 use super::{f32x4, GpuBackend, Passes, GRID_REACH};
 use crate::cpu::grid::NeighbourGrid;
 use crate::cpu::CpuBackend;
@@ -43,6 +44,8 @@ pub(super) struct Tables {
     pub geo: Vec<[f32; 4]>,
     /// (first row, rows) of obstacles, outflows and zones in `geo`.
     ranges: Vec<(u32, u32)>,
+    /// The shapes near each cell (none without shapes), and its first texel in `geo`.
+    shape_grid: Option<(ShapeGrid, u32)>,
     has_nodata: bool,
     has_obstacles_or_outflows: bool,
     has_zones: bool,
@@ -74,11 +77,21 @@ impl Tables {
             })
             .collect();
         let (obstacles, outflows, zones) = host.regions();
-        let (geo, ranges) = geometry(&[
+        let groups = [
             obstacles.iter().map(|r| (r, 0.0)).collect(),
             outflows.iter().map(|r| (r, 0.0)).collect(),
-            zones.iter().map(|(r, n)| (r, *n)).collect(),
-        ]);
+            zones.iter().map(|(r, n)| (r, *n)).collect::<Vec<_>>(),
+        ];
+        let (mut geo, ranges) = geometry(&groups);
+        let shapes: Vec<&Region> = groups.iter().flatten().map(|(r, _)| *r).collect();
+        let shape_grid = (!shapes.is_empty()).then(|| {
+            let dx = prm.spacing as f64;
+            let clearance = crate::cpu::integrate::GUARD_CLEARANCE * dx;
+            let g = ShapeGrid::build(&shapes, prm.width as f64, prm.height as f64, dx, clearance);
+            let first = geo.len() as u32;
+            geo.extend(g.texels());
+            (g, first)
+        });
         Tables {
             terrain,
             boundary,
@@ -89,6 +102,7 @@ impl Tables {
             borigin: lo,
             geo,
             ranges,
+            shape_grid,
             has_nodata: tf.has_nodata(),
             has_obstacles_or_outflows: !obstacles.is_empty() || !outflows.is_empty(),
             has_zones: !zones.is_empty(),
@@ -286,6 +300,13 @@ impl GpuBackend {
             out_count: r[1].1,
             zone_first: r[2].0,
             zone_count: r[2].1,
+            shape_cell: tables
+                .shape_grid
+                .as_ref()
+                .map_or(1.0, |(g, _)| g.cell as f32),
+            shape_nx: tables.shape_grid.as_ref().map_or(0, |(g, _)| g.nx as u32),
+            shape_ny: tables.shape_grid.as_ref().map_or(0, |(g, _)| g.ny as u32),
+            shape_words: tables.shape_grid.as_ref().map_or(0, |(_, first)| *first),
             fixed_dt: fixed_dt.unwrap_or(0.0) as f32,
             substep: substep as u32,
             rate_floor: plan.rate as f32,

@@ -18,6 +18,7 @@
 
 mod build;
 mod profile;
+mod shape_grid;
 pub use profile::{Census, PassTime};
 mod readback;
 mod stepping;
