@@ -186,6 +186,7 @@ fn kick_drift(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
                 if (vn < 0.0) {
                     v -= vn * qn[1];
                 }
+                // The list of its new place, from its start (the loop's w++ makes it near.x).
                 near = shapes_near(np);
                 w = near.x - 1u;
             }
