@@ -190,6 +190,10 @@ struct Control {
 // Cell counts at [0, max_cells + 2), scatter cursors at [max_cells + 2, 2 (max_cells + 2)).
 @group(0) @binding(14) var<storage, read_write> cells: array<atomic<u32>>;
 @group(0) @binding(15) var<storage, read_write> cell_start: array<u32>;
+// The word of cell c's scatter cursor in `cells` (spent once the scatter is done).
+fn cursor(c: u32) -> u32 {
+    return prm.max_cells + 2u + c;
+}
 @group(0) @binding(16) var<storage, read_write> block_sums: array<u32>;
 // The static tables, uploaded once as textures (static views; slot k is texel
 // (k % NB_WIDTH, k / NB_WIDTH), as for the neighbour views below), so that a lookup at a
@@ -498,7 +502,7 @@ fn image_set(x: vec2<f32>) -> u32 {
     var xs = 1u;
     var ys = 1u;
     if (EDGES) {
-        let r = radius() * (1.0 + 1e-5) + 1e-6 * (prm.width + prm.height);
+        let r = inflated(radius());
         if (!edge_open(WEST) && x.x < r) {
             xs |= 2u;
         }
@@ -535,7 +539,12 @@ fn image_of(images: u32, m: u32) -> u32 {
 // The search radius inflated past f32 rounding of r (relative) and of the cell arithmetic,
 // whose error grows with the coordinates (absolute: a few ulps of the domain's extent).
 fn inflated(reach: f32) -> f32 {
-    return reach * (1.0 + 1e-5) + 1e-6 * (prm.width + prm.height);
+    return reach * (1.0 + 1e-5) + search_slack();
+}
+
+// The absolute part of that: a few ulps of the domain's extent.
+fn search_slack() -> f32 {
+    return 1e-6 * (prm.width + prm.height);
 }
 
 // Grid rows per image that a search of radius `reach` visits: the rows its disc can reach,
@@ -565,7 +574,7 @@ fn search_row(x: vec2<f32>, k: u32) -> Row {
 fn search_row_within(x: vec2<f32>, k: u32, reach: f32) -> Row {
     let per_image = rows_within(reach);
     let e = image_of(image_set(x), k / per_image);
-    let slack = 1e-6 * (prm.width + prm.height);
+    let slack = search_slack();
     let rr = inflated(reach);
     let im = image(e, x, rr);
     if (im.x == 0.0) {

@@ -33,7 +33,7 @@ fn forces_cell_rows(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_
         for (var x = max(cx - REACH, 0); x <= min(cx + REACH, nx - 1); x++) {
             most = max(most, atomicLoad(&cells[row + u32(x)]));
         }
-        atomicStore(&cells[prm.max_cells + 2u + c], most);
+        atomicStore(&cells[cursor(c)], most);
     }
 }
 
@@ -49,7 +49,7 @@ fn forces_cells(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
         let cy = i32(c / sgrid.nx);
         var block = 0u;
         for (var y = max(cy - REACH, 0); y <= min(cy + REACH, ny - 1); y++) {
-            block = max(block, atomicLoad(&cells[prm.max_cells + 2u + u32(y) * sgrid.nx + cx]));
+            block = max(block, atomicLoad(&cells[cursor(u32(y) * sgrid.nx + cx)]));
         }
         textureStore(cell_view_out, nb_texel(c), vec4<u32>(cell_start[c], block, 0u, 0u));
     }

@@ -100,7 +100,7 @@ fn clear(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     }
     for (var c = linear(gid, nwg); c < bins(); c += stride(nwg)) {
         atomicStore(&cells[c], 0u);
-        atomicStore(&cells[prm.max_cells + 2u + c], 0u);
+        atomicStore(&cells[cursor(c)], 0u);
     }
 }
 
@@ -222,7 +222,7 @@ fn scatter(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     load_grid();
     if (ctl.running != 0u && i < ctl.n_prev) {
         let k = key_of(i);
-        let slot = atomicAdd(&cells[prm.max_cells + 2u + k], 1u);
+        let slot = atomicAdd(&cells[cursor(k)], 1u);
         order[cell_start[k] + slot] = i;
     }
 }
