@@ -685,10 +685,18 @@ fn shape_contains(s: u32, p: vec2<f32>) -> bool {
         let d = p - q.xy;
         return dot(d, d) <= q.z * q.z;
     }
+    // The even–odd rule over the edges that the band table lists for p's grid row (shape_grid.rs):
+    // the others do not straddle p.y, so the count is the same.
     let first = u32(head.y);
     let n = u32(head.z);
+    let band = i32(clamp(floor(p.y / prm.shape_cell), 0.0, f32(prm.shape_ny - 1u))) - i32(q.y);
+    if (band < 0 || band >= i32(q.z)) {
+        return false;
+    }
+    let at = u32(q.x) + u32(band);
     var inside = false;
-    for (var i = 0u; i < n; i++) {
+    for (var e = shape_word(at); e < shape_word(at + 1u); e++) {
+        let i = shape_word(e);
         let a = geo(first + i).xy;
         let b = geo(first + (i + n - 1u) % n).xy;
         if ((a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x) {
@@ -704,9 +712,19 @@ fn shape_word(k: u32) -> u32 {
     return u32(t[k % 4u]);
 }
 
-// The word span of the shapes listed for the cell of p: every shape whose bounding box, grown
-// by the guard's clearance, may hold p, in shape order (empty without shapes). A shape test
-// over them is the test over every shape: the others fail their bounding box.
+// The shape of list entry k, and whether it holds the entry's whole cell (a containment test
+// there passes).
+fn listed_shape(k: u32) -> u32 {
+    return shape_word(k) >> 1u;
+}
+
+fn listed_whole(k: u32) -> bool {
+    return (shape_word(k) & 1u) != 0u;
+}
+
+// The word span of the shapes listed for the cell of p: every shape whose outline, grown by the
+// guard's clearance, may meet p or that holds p's whole cell, in shape order (empty without
+// shapes). A shape test over them is the test over every shape: the others fail it.
 fn shapes_near(p: vec2<f32>) -> vec2<u32> {
     if (prm.shape_nx == 0u) {
         return vec2<u32>(0u);
@@ -810,9 +828,11 @@ fn manning_at(p: vec2<f32>) -> f32 {
     if (ZONES) {
         let near = shapes_near(p);
         for (var w = near.y; w > near.x; w--) {
-            let s = shape_word(w - 1u);
-            if (s >= prm.zone_first && s < prm.zone_first + prm.zone_count && shape_contains(s, p)) {
-                return geo(3u * s).w;
+            let s = listed_shape(w - 1u);
+            if (s >= prm.zone_first && s < prm.zone_first + prm.zone_count) {
+                if (listed_whole(w - 1u) || shape_contains(s, p)) {
+                    return geo(3u * s).w;
+                }
             }
         }
     }

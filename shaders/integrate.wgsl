@@ -173,7 +173,7 @@ fn kick_drift(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
         var next = prm.obst_first;
         var near = shapes_near(np);
         for (var w = near.x; w < near.y; w++) {
-            let s = shape_word(w);
+            let s = listed_shape(w);
             if (s < next || s >= obst_end || !shape_box_near(s, np, clearance)) {
                 continue;
             }
@@ -197,8 +197,10 @@ fn kick_drift(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
             var bad = np.x < 0.0 || np.y < 0.0 || np.x > prm.width || np.y > prm.height;
             let here = shapes_near(np);
             for (var w = here.x; w < here.y; w++) {
-                let s = shape_word(w);
-                bad = bad || (s >= prm.obst_first && s < obst_end && shape_contains(s, np));
+                let s = listed_shape(w);
+                if (s >= prm.obst_first && s < obst_end) {
+                    bad = bad || listed_whole(w) || shape_contains(s, np);
+                }
             }
             if (bad) {
                 np = old;
@@ -213,9 +215,9 @@ fn kick_drift(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
     if (!gone && GEOMETRY) {
         let near = shapes_near(np);
         for (var w = near.x; w < near.y; w++) {
-            let s = shape_word(w);
-            if (s >= prm.out_first && s < prm.out_first + prm.out_count && shape_contains(s, np)) {
-                gone = true;
+            let s = listed_shape(w);
+            if (s >= prm.out_first && s < prm.out_first + prm.out_count) {
+                gone = gone || listed_whole(w) || shape_contains(s, np);
             }
         }
     }

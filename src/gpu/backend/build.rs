@@ -88,6 +88,10 @@ impl Tables {
             let dx = prm.spacing as f64;
             let clearance = crate::cpu::integrate::GUARD_CLEARANCE * dx;
             let g = ShapeGrid::build(&shapes, prm.width as f64, prm.height as f64, dx, clearance);
+            // A polygon's third texel, unused by its test until now, locates its band table.
+            for &(s, band) in &g.bands {
+                geo[3 * s + 2] = band;
+            }
             let first = geo.len() as u32;
             geo.extend(g.texels());
             (g, first)
