@@ -9,7 +9,10 @@
 // Two extra bins follow the grid cells: falling water (ncells) and removed particles
 // (ncells + 1), so the sort also compacts. Afterwards cell c holds slots
 // [cell_start[c], cell_start[c + 1]), in particle-id order, and cells[c] is 0, ready for the
-// density pass's largest h per cell.
+// density pass's largest h per cell. Where water may fall (AIRBORNE) its bin keeps the order
+// the particles had before the sort, as the CPU's grid does: air_blocks → air_totals →
+// air_scatter, a stable partition by a scan over the slots, so that sums over falling water
+// (the statistics' energy and mass) are the same bits in every run.
 
 const BLOCK: u32 = 256u;
 var<workgroup> scratch: array<u32, 256>;
@@ -175,28 +178,32 @@ fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_
     }
 }
 
-// Exclusive scan of the block totals in place, 256 at a time with a running carry.
+// Exclusive scan in place of the `count` block totals from block_sums[first], 256 at a time
+// with a running carry, by the 256 invocations of one workgroup.
+fn scan_block_sums(t: u32, first: u32, count: u32) {
+    var carry = 0u;
+    for (var base = 0u; base < count; base = base + BLOCK) {
+        let b = base + t;
+        var v = 0u;
+        if (b < count) {
+            v = block_sums[first + b];
+        }
+        scratch[t] = v;
+        scan_scratch(t, BLOCK);
+        if (b < count) {
+            block_sums[first + b] = carry + scratch[t] - v;
+        }
+        carry = carry + scratch[BLOCK - 1u];
+        workgroupBarrier();
+    }
+}
+
 @compute @workgroup_size(256)
 fn scan_totals(@builtin(local_invocation_id) lid: vec3<u32>) {
     if (ctl.running == 0u) {
         return;
     }
-    let t = lid.x;
-    var carry = 0u;
-    for (var base = 0u; base < ctl.nblocks; base = base + BLOCK) {
-        let b = base + t;
-        var v = 0u;
-        if (b < ctl.nblocks) {
-            v = block_sums[b];
-        }
-        scratch[t] = v;
-        scan_scratch(t, BLOCK);
-        if (b < ctl.nblocks) {
-            block_sums[b] = carry + scratch[t] - v;
-        }
-        carry = carry + scratch[BLOCK - 1u];
-        workgroupBarrier();
-    }
+    scan_block_sums(lid.x, 0u, ctl.nblocks);
 }
 
 @compute @workgroup_size(64)
@@ -222,8 +229,83 @@ fn scatter(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     load_grid();
     if (ctl.running != 0u && i < ctl.n_prev) {
         let k = key_of(i);
+        if (AIRBORNE && k == ctl.ncells) {
+            // Placed by air_scatter.
+            return;
+        }
         let slot = atomicAdd(&cells[cursor(k)], 1u);
         order[cell_start[k] + slot] = i;
+    }
+}
+
+// The falling-water bin's stable partition (AIRBORNE): blocks of BLOCK slots, 4 to an
+// invocation; the blocks' counts go into block_sums after the bins' (from ctl.nblocks on).
+fn slot_blocks() -> u32 {
+    return (ctl.n_prev + BLOCK - 1u) / BLOCK;
+}
+
+// 1 for each of slots s … s + 3 that holds falling water.
+fn falling4(s: u32) -> vec4<u32> {
+    var f = vec4<u32>(0u);
+    for (var k = 0u; k < 4u; k++) {
+        let z = pz[min(s + k, ctl.n_prev - 1u)].z;
+        if (s + k < ctl.n_prev && z <= 1.0e38 && is_air(z)) {
+            f[k] = 1u;
+        }
+    }
+    return f;
+}
+
+// The falling particles before invocation t's four slots within the block (after the scan of
+// its lanes' counts, left in scratch).
+fn falling_before(t: u32, f: vec4<u32>) -> u32 {
+    let own = f.x + f.y + f.z + f.w;
+    scratch[t] = own;
+    scan_scratch(t, SCAN_LANES);
+    return scratch[t] - own;
+}
+
+@compute @workgroup_size(64)
+fn air_blocks(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    if (ctl.running == 0u) {
+        return;
+    }
+    let t = lid.x;
+    for (var blk = wid.x; blk < slot_blocks(); blk += nwg.x) {
+        let f = falling4(blk * BLOCK + 4u * t);
+        let before = falling_before(t, f);
+        if (t == SCAN_LANES - 1u) {
+            block_sums[ctl.nblocks + blk] = before + f.x + f.y + f.z + f.w;
+        }
+        workgroupBarrier();
+    }
+}
+
+@compute @workgroup_size(256)
+fn air_totals(@builtin(local_invocation_id) lid: vec3<u32>) {
+    if (ctl.running == 0u) {
+        return;
+    }
+    scan_block_sums(lid.x, ctl.nblocks, slot_blocks());
+}
+
+@compute @workgroup_size(64)
+fn air_scatter(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    if (ctl.running == 0u) {
+        return;
+    }
+    let t = lid.x;
+    for (var blk = wid.x; blk < slot_blocks(); blk += nwg.x) {
+        let s = blk * BLOCK + 4u * t;
+        let f = falling4(s);
+        var at = cell_start[ctl.ncells] + block_sums[ctl.nblocks + blk] + falling_before(t, f);
+        for (var k = 0u; k < 4u; k++) {
+            if (f[k] == 1u) {
+                order[at] = s + k;
+                at += 1u;
+            }
+        }
+        workgroupBarrier();
     }
 }
 

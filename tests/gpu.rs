@@ -627,3 +627,41 @@ fn the_guard_keeps_its_clearance_from_obstacles_alike_on_both_backends() {
     let gpu = check(&mut g);
     eprintln!("gpu: closest {gpu:.5} m");
 }
+
+/// The sort keeps falling water in the order it had, as the CPU's grid does, not in the order
+/// its atomics ran in: sums over falling water (the statistics' energy and mass) are then the
+/// same bits in every run. The water starts in id order and only falls, so its bin stays so.
+#[test]
+fn the_sort_keeps_falling_water_in_order() {
+    let s = common::scene(
+        "default.toml",
+        &["water.0.drop_height=5.0", "time.fields=[]"],
+    );
+    let Some(mut g) = gpu(&s) else {
+        return;
+    };
+    let first = g.stats().unwrap();
+    g.advance_to(0.3).unwrap();
+    let ids = g.falling_ids().unwrap();
+    assert_eq!(
+        ids.len() as u64,
+        first.airborne,
+        "all still falling at 0.3 s"
+    );
+    assert!(ids.len() > 1000, "{} falling", ids.len());
+    let out_of_order = ids.windows(2).filter(|w| w[0] >= w[1]).count();
+    assert_eq!(
+        out_of_order, 0,
+        "falling water out of id order after the sort"
+    );
+    let mut again = gpu(&s).unwrap();
+    again.advance_to(0.3).unwrap();
+    let (a, b) = (g.stats().unwrap(), again.stats().unwrap());
+    assert_eq!(
+        a.energy.to_bits(),
+        b.energy.to_bits(),
+        "energy {} vs {}",
+        a.energy,
+        b.energy
+    );
+}

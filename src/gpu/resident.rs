@@ -258,7 +258,7 @@ impl Sizes {
             particle("sort order", 4),
             fixed("cell counts", 8 * bins),
             fixed("cell starts", 4 * (bins + 1)),
-            fixed("block sums", 4 * bins.div_ceil(256)),
+            fixed("block sums", 4 * (bins.div_ceil(256) + cap.div_ceil(256))),
             fixed("terrain", 8 * self.terrain_cells.max(1) as u64),
             fixed("boundary particles", 16 * self.boundary.max(1) as u64),
             fixed("boundary grid", 4 * (self.boundary_cells as u64 + 1)),
@@ -602,7 +602,9 @@ impl Resident {
             let order = buf("order", 4 * cap);
             let cells = buf("cells", 8 * bins);
             let cell_start = buf("cell starts", 4 * (bins + 1));
-            let block_sums = buf("block sums", 4 * bins.div_ceil(256));
+            // The bins' block totals, then the slots' (the falling-water bin's stable
+            // partition, sort.wgsl).
+            let block_sums = buf("block sums", 4 * (bins.div_ceil(256) + cap.div_ceil(256)));
             // A static table as a texture of NB_WIDTH texels per row, zero-padded.
             let table = |label: &str, format: wgpu::TextureFormat, texel: usize, data: &[u8]| {
                 let rows = (data.len() / texel).div_ceil(NB_WIDTH as usize).max(1);

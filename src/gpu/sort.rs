@@ -24,6 +24,9 @@ pub struct SortPass {
     reorder_motion: Kernel,
     reorder_rest: Kernel,
     counts: Kernel,
+    /// The falling-water bin's stable partition (`air_blocks`, `air_totals`, `air_scatter`),
+    /// where water may fall.
+    air: Option<[Kernel; 3]>,
 }
 
 impl SortPass {
@@ -45,12 +48,16 @@ impl SortPass {
                 ("reorder_motion", 64),
                 ("reorder_rest", 64),
                 ("counts", 1),
+                ("air_blocks", 64),
+                ("air_totals", 256),
+                ("air_scatter", 64),
             ],
             layouts,
             constants,
         )?
         .into_iter();
-        let mut next = || k.next().expect("twelve sort kernels");
+        let airborne = constants.contains(&("AIRBORNE", 1.0));
+        let mut next = || k.next().expect("fifteen sort kernels");
         Ok(SortPass {
             bounds: next(),
             grid: next(),
@@ -64,6 +71,7 @@ impl SortPass {
             reorder_motion: next(),
             reorder_rest: next(),
             counts: next(),
+            air: airborne.then(|| [next(), next(), next()]),
         })
     }
 
@@ -91,6 +99,12 @@ impl SortPass {
         self.scan_totals.dispatch_groups(pass, b, 1);
         self.add_offsets.dispatch(pass, b, bins, max_dim);
         self.scatter.dispatch(pass, b, n, max_dim);
+        if let Some([blocks, totals, scatter]) = &self.air {
+            let groups = n.div_ceil(256).min(max_dim);
+            blocks.dispatch_groups(pass, b, groups);
+            totals.dispatch_groups(pass, b, 1);
+            scatter.dispatch_groups(pass, b, groups);
+        }
         self.order_cells.dispatch(pass, b, bins, max_dim);
         self.reorder_motion.dispatch(pass, b, n, max_dim);
         self.reorder_rest.dispatch(pass, b, n, max_dim);

@@ -179,6 +179,19 @@ impl GpuBackend {
         self.grid_seen
     }
 
+    /// Ids of the falling particles in the device's slot order (the sort's falling-water bin,
+    /// after the sheet): the tests' way to see that the sort keeps their order.
+    #[doc(hidden)]
+    pub fn falling_ids(&self) -> Result<Vec<u32>> {
+        let (a, b) = (self.n_sheet as u64, self.n_alive as u64);
+        if b <= a {
+            return Ok(Vec::new());
+        }
+        let ids = &self.res.sets[self.parity].ids;
+        let out = self.finish_and_read(self.encoder(), &[(ids, 4 * a, 4 * (b - a))])?;
+        Ok(bytemuck::pod_collect_to_vec(&out[0]))
+    }
+
     /// Bytes of GPU memory the resident buffers take, and per particle slot.
     pub fn memory(&self) -> (u64, f64) {
         let total = self.res.sizes.total_bytes();
