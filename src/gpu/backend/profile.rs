@@ -1,4 +1,4 @@
-//! `freshet bench`'s look inside a step: each pass group repeated alone between device syncs
+//! `freshet bench`'s look inside a step: each pass group recorded alone between device syncs
 //! (wall clock, and the device's own timestamps where the adapter has them), and a neighbour
 //! census from counting variants of the density and forces pipelines (`COUNT`).
 
@@ -35,8 +35,8 @@ pub struct Census {
 type Rec<'a> = Box<dyn Fn(&mut wgpu::ComputePass) + 'a>;
 
 impl GpuBackend {
-    /// Milliseconds per step of each pass group, each repeated `reps` times alone (with a
-    /// device sync around each group). Positions and velocities are left as they were (dt is 0
+    /// Milliseconds per step of each pass group, each recorded alone once and then 1 + `reps`
+    /// times (with a device sync around each recording). Positions and velocities are left as they were (dt is 0
     /// and the sort runs twice); density and forces recompute what they hold from the same
     /// positions (h and ρ move within the Newton tolerance), and `kick_drift` sets the
     /// restraint's previous positions to the current ones. A bench, not a run, comes after it.
@@ -121,48 +121,56 @@ impl GpuBackend {
                 }),
             ),
         ];
-        for (name, per, rec) in &groups {
-            // Warm up, then time.
-            for timing in [false, true] {
-                let t0 = std::time::Instant::now();
-                let mut enc = self.encoder();
-                {
-                    let writes = stamps.as_ref().filter(|_| timing).map(|(set, _)| {
-                        wgpu::ComputePassTimestampWrites {
-                            query_set: set,
-                            beginning_of_pass_write_index: Some(0),
-                            end_of_pass_write_index: Some(1),
-                        }
-                    });
-                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                        label: Some(name),
-                        timestamp_writes: writes,
-                    });
-                    for _ in 0..(if timing { reps } else { 1 }) {
-                        rec(&mut pass);
+        // One recording of `count` runs of a group in a pass of its own, device sync included:
+        // (wall seconds, device nanoseconds between the pass's timestamps where timed).
+        let run = |rec: &Rec, count: u32, timed: bool| -> Result<(f64, Option<f64>)> {
+            let t0 = std::time::Instant::now();
+            let mut enc = self.encoder();
+            {
+                let writes = stamps.as_ref().filter(|_| timed).map(|(set, _)| {
+                    wgpu::ComputePassTimestampWrites {
+                        query_set: set,
+                        beginning_of_pass_write_index: Some(0),
+                        end_of_pass_write_index: Some(1),
                     }
-                }
-                let mut copies = vec![(&self.res.ctl, 0, 16)];
-                if let (true, Some((set, resolved))) = (timing, &stamps) {
-                    enc.resolve_query_set(set, 0..2, resolved, 0);
-                    copies.push((resolved, 0, 16));
-                }
-                let read = self.finish_and_read(enc, &copies)?;
-                if timing {
-                    // Per step: a group that records `per` steps' worth counts one of them.
-                    let runs = (reps * per) as f64;
-                    let wall_ms = t0.elapsed().as_secs_f64() * 1e3 / runs;
-                    let device_ms = read.get(1).map(|b| {
-                        let t: Vec<u64> = bytemuck::pod_collect_to_vec(b);
-                        t[1].saturating_sub(t[0]) as f64 * period_ns * 1e-6 / runs
-                    });
-                    out.push(PassTime {
-                        name,
-                        wall_ms,
-                        device_ms,
-                    });
+                });
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("profile"),
+                    timestamp_writes: writes,
+                });
+                for _ in 0..count {
+                    rec(&mut pass);
                 }
             }
+            let mut copies = vec![(&self.res.ctl, 0, 16)];
+            if let (true, Some((set, resolved))) = (timed, &stamps) {
+                enc.resolve_query_set(set, 0..2, resolved, 0);
+                copies.push((resolved, 0, 16));
+            }
+            let read = self.finish_and_read(enc, &copies)?;
+            let device = read.get(1).map(|b| {
+                let t: Vec<u64> = bytemuck::pod_collect_to_vec(b);
+                t[1].saturating_sub(t[0]) as f64 * period_ns
+            });
+            Ok((t0.elapsed().as_secs_f64(), device))
+        };
+        for (name, per, rec) in &groups {
+            // Warm up; then one run and 1 + reps runs, timed. The device figure is their
+            // difference: lavapipe's first timestamp of a pass can land after the pass's first
+            // dispatch (density, one dispatch a run, read 20 % under its wall clock at 5 runs),
+            // and the difference leaves out whatever a pass's start and end add.
+            run(rec, 1, false)?;
+            let (_, one) = run(rec, 1, true)?;
+            let (wall, all) = run(rec, 1 + reps, true)?;
+            // Per step: a group that records `per` steps' worth counts one of them.
+            let runs = ((1 + reps) * per) as f64;
+            out.push(PassTime {
+                name,
+                wall_ms: wall * 1e3 / runs,
+                device_ms: one
+                    .zip(all)
+                    .map(|(a, b)| (b - a).max(0.0) * 1e-6 / (reps * per) as f64),
+            });
         }
         drop(groups);
         self.ctx
