@@ -311,8 +311,8 @@ fn air_scatter(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_
 
 // Orders every grid cell's slots by particle id (insertion sort; a cell holds a few particles),
 // so that the order of the neighbour sums, and with it the whole run, does not depend on the
-// atomics: GPU runs are reproducible. The two extra bins are left as they are (nothing sums
-// over them in an order-dependent way that feeds back into the state).
+// atomics: GPU runs are reproducible. The falling-water bin has its order from air_scatter
+// (where water may fall), and the removed bin is dropped.
 @compute @workgroup_size(64)
 fn order_cells(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     if (ctl.running == 0u) {

@@ -665,3 +665,63 @@ fn the_sort_keeps_falling_water_in_order() {
         b.energy
     );
 }
+
+/// Outflow regions and friction zones act alike on both backends, polygons that the shape
+/// grid lists as holding whole cells (flagged, answered without the polygon test) and as
+/// crossing them (the band edges' test) included: a sheet runs east through an L-shaped zone
+/// into a C-shaped outflow.
+#[test]
+fn outflows_and_friction_zones_act_alike_on_both_backends() {
+    let text = "[terrain]\nkind = \"flat\"\nsize = [12.0, 4.0]\ncell = 0.1\n\
+        [particles]\nspacing = 0.1\n\
+        [friction]\nmanning = 0.0\n\
+        zone = [{ region = { polygon = [[3.0, 0.0], [6.0, 0.0], [6.0, 4.0], [5.0, 4.0], [5.0, 1.0], [3.0, 1.0]] }, manning = 0.03 }]\n\
+        [time]\nend = 2.0\noutput_every = 0.5\n\
+        [[water]]\nregion = { rect = [0.5, 0.3, 3.0, 3.7] }\ndepth = 0.1\nvelocity = [4.0, 0.0]\n\
+        [[outflow]]\nregion = { polygon = [[8.0, 0.0], [12.0, 0.0], [12.0, 4.0], [8.0, 4.0], [8.0, 2.5], [10.0, 2.5], [10.0, 1.5], [8.0, 1.5]] }\n";
+    let s = Scene::from_text(text, "sinks.toml", "sinks", std::path::Path::new("."), &[]).unwrap();
+    let zone = &s.friction_zones[0].0;
+    let run = |b: &mut dyn Backend| {
+        // Mean eastward speed at 1 s of the water in the zone and of the water beside it.
+        let mut vx = (0.0, 0.0);
+        for t in [0.5, 1.0, 1.5, 2.0] {
+            b.advance_to(t).unwrap();
+            let snap = b.snapshot().unwrap();
+            for p in &snap.pos {
+                assert!(
+                    !s.outflows[0].contains(*p),
+                    "{}: live in the outflow at {t} s: {p}",
+                    b.name()
+                );
+            }
+            if t == 1.0 {
+                let mean = |inside: bool| {
+                    let v: Vec<f64> = (0..snap.pos.len())
+                        .filter(|&k| zone.contains(snap.pos[k]) == inside)
+                        .map(|k| snap.vel[k].x)
+                        .collect();
+                    v.iter().sum::<f64>() / v.len().max(1) as f64
+                };
+                vx = (mean(true), mean(false));
+            }
+        }
+        let st = b.stats().unwrap();
+        (st.volume_out, vx.0, vx.1, st.ledger_error)
+    };
+    let cpu = run(&mut CpuBackend::new(&s).unwrap());
+    eprintln!(
+        "cpu: out {:.4} m³, vx in zone {:.3}, beside {:.3} m/s",
+        cpu.0, cpu.1, cpu.2
+    );
+    assert!(cpu.0 > 0.1 && cpu.3 <= 1e-6, "{cpu:?}");
+    assert!(cpu.1 < cpu.2 - 0.1, "the zone slows the sheet: {cpu:?}");
+    let Some(mut g) = gpu(&s) else { return };
+    let gpu = run(&mut g);
+    eprintln!(
+        "gpu: out {:.4} m³, vx in zone {:.3}, beside {:.3} m/s",
+        gpu.0, gpu.1, gpu.2
+    );
+    close("volume out", gpu.0, cpu.0, 0.05, 1e-3);
+    close("vx in zone", gpu.1, cpu.1, 0.05, 0.02);
+    close("vx beside", gpu.2, cpu.2, 0.05, 0.02);
+}

@@ -1,6 +1,7 @@
 //! The neighbour-grid pass (`shaders/sort.wgsl`): counting sort of the particles into cells
 //! with bins for falling and removed water, then the reorder of every attribute into cell
-//! order (cells in particle-id order, so runs are reproducible). The twin of
+//! order (cells in particle-id order and falling water in its order before the sort, so runs
+//! are reproducible). The twin of
 //! `cpu::grid::NeighbourGrid::build` (and of the CPU's in-order removal).
 
 use super::resident::{kernels, Bind, Kernel, Layouts, Resident};
@@ -31,33 +32,34 @@ pub struct SortPass {
 
 impl SortPass {
     pub fn new(ctx: &GpuContext, layouts: &Layouts, constants: &[(&str, f64)]) -> Result<SortPass> {
+        let airborne = constants.contains(&("AIRBORNE", 1.0));
+        let mut entries = vec![
+            ("bounds", 64),
+            ("grid", 1),
+            ("clear", 64),
+            ("count", 64),
+            ("scan_blocks", 64),
+            ("scan_totals", 256),
+            ("add_offsets", 64),
+            ("scatter", 64),
+            ("order_cells", 64),
+            ("reorder_motion", 64),
+            ("reorder_rest", 64),
+            ("counts", 1),
+        ];
+        if airborne {
+            entries.extend([("air_blocks", 64), ("air_totals", 256), ("air_scatter", 64)]);
+        }
         let mut k = kernels(
             ctx,
             "sort.wgsl",
             include_str!("../../shaders/sort.wgsl"),
-            &[
-                ("bounds", 64),
-                ("grid", 1),
-                ("clear", 64),
-                ("count", 64),
-                ("scan_blocks", 64),
-                ("scan_totals", 256),
-                ("add_offsets", 64),
-                ("scatter", 64),
-                ("order_cells", 64),
-                ("reorder_motion", 64),
-                ("reorder_rest", 64),
-                ("counts", 1),
-                ("air_blocks", 64),
-                ("air_totals", 256),
-                ("air_scatter", 64),
-            ],
+            &entries,
             layouts,
             constants,
         )?
         .into_iter();
-        let airborne = constants.contains(&("AIRBORNE", 1.0));
-        let mut next = || k.next().expect("fifteen sort kernels");
+        let mut next = || k.next().expect("a kernel per sort entry point");
         Ok(SortPass {
             bounds: next(),
             grid: next(),
