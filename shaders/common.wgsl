@@ -641,7 +641,7 @@ fn boundary_sums(x: vec2<f32>, h: f32) -> vec2<f32> {
     var s = vec2<f32>(0.0);
     let kc = support(h);
     for (var dy = -1; dy <= 1; dy++) {
-        let span = bnd_span(x, dy);
+        let span = bnd_span(x, dy, h);
         for (var k = span.x; k < span.y; k++) {
             let b = bnd(k);
             let r = distance(x, b.xy);
@@ -654,14 +654,24 @@ fn boundary_sums(x: vec2<f32>, h: f32) -> vec2<f32> {
 }
 
 // The same for the static boundary-particle grid.
-fn bnd_span(p: vec2<f32>, dy: i32) -> vec2<u32> {
-    let c = vec2<i32>(floor((p - vec2<f32>(prm.borigin_x, prm.borigin_y)) / prm.bcell));
+fn bnd_span(p: vec2<f32>, dy: i32, reach: f32) -> vec2<u32> {
+    let o = p - vec2<f32>(prm.borigin_x, prm.borigin_y);
+    let c = vec2<i32>(floor(o / prm.bcell));
     let cy = c.y + dy;
     if (cy < 0 || cy >= i32(prm.bny)) {
         return vec2<u32>(0u, 0u);
     }
-    let a = max(c.x - 1, 0);
-    let b = min(c.x + 1, i32(prm.bnx) - 1);
+    // Only the row's cells that the disc of radius `reach` (a little over it) can meet: a
+    // boundary particle left out lies at r ≥ reach, so it would add nothing, and the rest keep
+    // their order. The cells are h_max wide, the disc is often much smaller.
+    let rr = inflated(reach);
+    let gap = max(max(f32(cy) * prm.bcell - o.y, o.y - f32(cy + 1) * prm.bcell), 0.0);
+    if (gap >= rr) {
+        return vec2<u32>(0u, 0u);
+    }
+    let w = sqrt(rr * rr - gap * gap) * (1.0 + 1e-5) + search_slack();
+    let a = max(max(i32(floor((o.x - w) / prm.bcell)), c.x - 1), 0);
+    let b = min(min(i32(floor((o.x + w) / prm.bcell)), c.x + 1), i32(prm.bnx) - 1);
     if (a > b) {
         return vec2<u32>(0u, 0u);
     }

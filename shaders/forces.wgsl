@@ -276,7 +276,7 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
 fn wall_gradient(x: vec2<f32>, h: f32) -> vec2<f32> {
     var s = vec2<f32>(0.0);
     for (var dy = -1; dy <= 1; dy++) {
-        let span = bnd_span(x, dy);
+        let span = bnd_span(x, dy, h);
         for (var k = span.x; k < span.y; k++) {
             let bp = bnd(k);
             let d = x - bp.xy;
@@ -301,7 +301,7 @@ fn forces_walls(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     var a = ax[i].xy;
     if (BOUNDARY) {
         for (var dy = -1; dy <= 1; dy++) {
-            let span = bnd_span(me.xy, dy);
+            let span = bnd_span(me.xy, dy, mi.z);
             for (var k = span.x; k < span.y; k++) {
                 let bp = bnd(k);
                 let x = me.xy - bp.xy;
