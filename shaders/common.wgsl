@@ -566,6 +566,16 @@ fn search_row(x: vec2<f32>, k: u32) -> Row {
     return search_row_within(x, k, radius());
 }
 
+// The half-width of the disc of radius rr around a point at height y over the band [y0, y1) of
+// a row of cells, a little over (f32), or −1 where the disc misses the band.
+fn band_half_width(y: f32, y0: f32, y1: f32, rr: f32) -> f32 {
+    let gap = max(max(y0 - y, y - y1), 0.0);
+    if (gap >= rr) {
+        return -1.0;
+    }
+    return sqrt(rr * rr - gap * gap) * (1.0 + 1e-5) + search_slack();
+}
+
 // Row k of the search for neighbours closer than `reach` (at most radius()): an image's rows
 // start at the lowest its disc reaches, and the row's columns are clipped to the disc (an
 // image farther than `reach` from its edge is skipped), so a small h visits few cells. Only
@@ -574,7 +584,6 @@ fn search_row(x: vec2<f32>, k: u32) -> Row {
 fn search_row_within(x: vec2<f32>, k: u32, reach: f32) -> Row {
     let per_image = rows_within(reach);
     let e = image_of(image_set(x), k / per_image);
-    let slack = search_slack();
     let rr = inflated(reach);
     let im = image(e, x, rr);
     if (im.x == 0.0) {
@@ -585,14 +594,12 @@ fn search_row_within(x: vec2<f32>, k: u32, reach: f32) -> Row {
     let cell = sgrid.cell;
     let lowest = max(i32(floor((q.y - rr) / cell)) - sgrid.gy0, c.y - REACH);
     let cy = lowest + i32(k % per_image);
-    // Distance from q to the row's band of y (its place in the domain), then the half-width
-    // of the disc there.
+    // The half-width of the disc over the row's band of y (its place in the domain).
     let ay = cy + sgrid.gy0;
-    let gap = max(max(f32(ay) * cell - q.y, q.y - f32(ay + 1) * cell), 0.0);
-    if (gap >= rr || cy > c.y + REACH) {
+    let w = band_half_width(q.y, f32(ay) * cell, f32(ay + 1) * cell, rr);
+    if (w < 0.0 || cy > c.y + REACH) {
         return Row(q, im.xy, im.zw, vec2<u32>(0u), e);
     }
-    let w = sqrt(rr * rr - gap * gap) * (1.0 + 1e-5) + slack;
     let a = max(i32(floor((q.x - w) / cell)) - sgrid.gx0, c.x - REACH);
     let b = min(i32(floor((q.x + w) / cell)) - sgrid.gx0, c.x + REACH);
     return Row(q, im.xy, im.zw, cols_span(a, b, cy), e);
@@ -653,7 +660,10 @@ fn boundary_sums(x: vec2<f32>, h: f32) -> vec2<f32> {
     return s;
 }
 
-// The same for the static boundary-particle grid.
+// The slots of row dy of the 3 × 3 cells of the static boundary grid around p (cells of h_max),
+// only those of the cells the disc of radius `reach` can meet, as search_row_within clips the
+// sheet's rows: a boundary particle left out lies at r ≥ reach and would add nothing, and the
+// rest keep their order. The disc is often much smaller than the cells.
 fn bnd_span(p: vec2<f32>, dy: i32, reach: f32) -> vec2<u32> {
     let o = p - vec2<f32>(prm.borigin_x, prm.borigin_y);
     let c = vec2<i32>(floor(o / prm.bcell));
@@ -661,15 +671,10 @@ fn bnd_span(p: vec2<f32>, dy: i32, reach: f32) -> vec2<u32> {
     if (cy < 0 || cy >= i32(prm.bny)) {
         return vec2<u32>(0u, 0u);
     }
-    // Only the row's cells that the disc of radius `reach` (a little over it) can meet: a
-    // boundary particle left out lies at r ≥ reach, so it would add nothing, and the rest keep
-    // their order. The cells are h_max wide, the disc is often much smaller.
-    let rr = inflated(reach);
-    let gap = max(max(f32(cy) * prm.bcell - o.y, o.y - f32(cy + 1) * prm.bcell), 0.0);
-    if (gap >= rr) {
+    let w = band_half_width(o.y, f32(cy) * prm.bcell, f32(cy + 1) * prm.bcell, inflated(reach));
+    if (w < 0.0) {
         return vec2<u32>(0u, 0u);
     }
-    let w = sqrt(rr * rr - gap * gap) * (1.0 + 1e-5) + search_slack();
     let a = max(max(i32(floor((o.x - w) / prm.bcell)), c.x - 1), 0);
     let b = min(min(i32(floor((o.x + w) / prm.bcell)), c.x + 1), i32(prm.bnx) - 1);
     if (a > b) {
