@@ -289,7 +289,6 @@ pub(crate) fn emit_report(report: &impl Serialize, json: bool, out: Option<&Path
     Ok(())
 }
 
-/// The GPU row's passes, census and reference bound, as the table prints them.
 /// The per-pass table, the census and the bandwidth bound of a GPU row (nothing for the CPU).
 fn print_explained(
     passes: &[PassRow],

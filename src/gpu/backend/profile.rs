@@ -123,7 +123,7 @@ impl GpuBackend {
         ];
         // One recording of `count` runs of a group in a pass of its own, device sync included:
         // (wall seconds, device nanoseconds between the pass's timestamps where timed).
-        let run = |rec: &Rec, count: u32, timed: bool| -> Result<(f64, Option<f64>)> {
+        let run = |name: &str, rec: &Rec, count: u32, timed: bool| -> Result<(f64, Option<f64>)> {
             let t0 = std::time::Instant::now();
             let mut enc = self.encoder();
             {
@@ -135,7 +135,7 @@ impl GpuBackend {
                     }
                 });
                 let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("profile"),
+                    label: Some(name),
                     timestamp_writes: writes,
                 });
                 for _ in 0..count {
@@ -159,9 +159,9 @@ impl GpuBackend {
             // difference: lavapipe's first timestamp of a pass can land after the pass's first
             // dispatch (density, one dispatch a run, read 20 % under its wall clock at 5 runs),
             // and the difference leaves out whatever a pass's start and end add.
-            run(rec, 1, false)?;
-            let (_, one) = run(rec, 1, true)?;
-            let (wall, all) = run(rec, 1 + reps, true)?;
+            run(name, rec, 1, false)?;
+            let (_, one) = run(name, rec, 1, true)?;
+            let (wall, all) = run(name, rec, 1 + reps, true)?;
             // Per step: a group that records `per` steps' worth counts one of them.
             let runs = ((1 + reps) * per) as f64;
             out.push(PassTime {
