@@ -148,8 +148,9 @@ struct Control {
     elapsed: f32,
     next_id: u32,
     // Neighbour census (summed over particles) of a pass run with COUNT (freshet bench):
-    // density evaluations of ρ(h), candidates visited and accepted over those evaluations,
-    // forces candidates visited and accepted; three words spare.
+    // density evaluations of ρ(h), candidates examined and accepted over those evaluations,
+    // forces candidates visited and accepted, density candidates read from the neighbour view;
+    // two words spare.
     census: array<atomic<u32>, 8>,
     // This step's grid (sort.wgsl `grid`): a window of whole cells over the sheet, its first
     // cell counted from the domain's origin; and the sheet's cell bounds `bounds` reduces for
@@ -492,6 +493,10 @@ struct Row {
     t: vec2<f32>,
     span: vec2<u32>,
     image: u32,
+    // The row's cells: the first's index and one past the last's (the span is theirs), and
+    // the row's grid y, for loops that clip cell by cell (forces.wgsl).
+    cells: vec2<u32>,
+    cy: i32,
 }
 
 // The mirror images a search around x may need, as two 3-bit sets (bit ex of the low three,
@@ -587,7 +592,7 @@ fn search_row_within(x: vec2<f32>, k: u32, reach: f32) -> Row {
     let rr = inflated(reach);
     let im = image(e, x, rr);
     if (im.x == 0.0) {
-        return Row(x, vec2<f32>(1.0), vec2<f32>(0.0), vec2<u32>(0u), e);
+        return Row(x, vec2<f32>(1.0), vec2<f32>(0.0), vec2<u32>(0u), e, vec2<u32>(0u), 0);
     }
     let q = im.xy * x + im.zw;
     let c = cell_of(q);
@@ -598,11 +603,23 @@ fn search_row_within(x: vec2<f32>, k: u32, reach: f32) -> Row {
     let ay = cy + sgrid.gy0;
     let w = band_half_width(q.y, f32(ay) * cell, f32(ay + 1) * cell, rr);
     if (w < 0.0 || cy > c.y + REACH) {
-        return Row(q, im.xy, im.zw, vec2<u32>(0u), e);
+        return Row(q, im.xy, im.zw, vec2<u32>(0u), e, vec2<u32>(0u), cy);
     }
     let a = max(i32(floor((q.x - w) / cell)) - sgrid.gx0, c.x - REACH);
     let b = min(i32(floor((q.x + w) / cell)) - sgrid.gx0, c.x + REACH);
-    return Row(q, im.xy, im.zw, cols_span(a, b, cy), e);
+    let cells = cols_cells(a, b, cy);
+    return Row(q, im.xy, im.zw, cells_span(cells), e, cells, cy);
+}
+
+// Whether the disc of radius rr (inflated) around q meets column cx of grid row cy, by the
+// same arithmetic as search_row_within's clip of the row's columns.
+fn cell_meets(q: vec2<f32>, cx: i32, cy: i32, rr: f32) -> bool {
+    let cell = sgrid.cell;
+    let ay = cy + sgrid.gy0;
+    let w = band_half_width(q.y, f32(ay) * cell, f32(ay + 1) * cell, rr);
+    let a = i32(floor((q.x - w) / cell)) - sgrid.gx0;
+    let b = i32(floor((q.x + w) / cell)) - sgrid.gx0;
+    return w >= 0.0 && a <= cx && cx <= b;
 }
 
 // (Σ_j m_j W(x − x_j, h_j), Σ_j m_j W |v_j|) over the sheet and its mirror images: depth × ρw
@@ -623,9 +640,9 @@ fn gather_mass(x: vec2<f32>) -> vec2<f32> {
     return s;
 }
 
-// The slots of grid row `cy` between columns a and b (inclusive), as [start, end); empty
+// The cells of grid row `cy` between columns a and b (inclusive), as [first, end); empty
 // outside the grid.
-fn cols_span(a0: i32, b0: i32, cy: i32) -> vec2<u32> {
+fn cols_cells(a0: i32, b0: i32, cy: i32) -> vec2<u32> {
     if (cy < 0 || cy >= i32(sgrid.ny)) {
         return vec2<u32>(0u, 0u);
     }
@@ -635,8 +652,16 @@ fn cols_span(a0: i32, b0: i32, cy: i32) -> vec2<u32> {
         return vec2<u32>(0u, 0u);
     }
     let row = u32(cy) * sgrid.nx;
-    let first = textureLoad(cell_view, nb_texel(row + u32(a)), 0).x;
-    return vec2<u32>(first, textureLoad(cell_view, nb_texel(row + u32(b) + 1u), 0).x);
+    return vec2<u32>(row + u32(a), row + u32(b) + 1u);
+}
+
+// The slots of cells [first, end): from the first's start to the start of the one after.
+fn cells_span(cells: vec2<u32>) -> vec2<u32> {
+    if (cells.x == cells.y) {
+        return vec2<u32>(0u, 0u);
+    }
+    let first = textureLoad(cell_view, nb_texel(cells.x), 0).x;
+    return vec2<u32>(first, textureLoad(cell_view, nb_texel(cells.y), 0).x);
 }
 
 // The least fill 1 − Σ V_k W a kernel is given (density.rs' FILL_FLOOR).

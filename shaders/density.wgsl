@@ -4,17 +4,22 @@
 // h fixed, from eq 10, or solved with ρ by Newton's method. Falling water is skipped here.
 // Neighbours are read from the sort's neighbour view nb_pos (common.wgsl).
 
-// The census of one particle's solve (COUNT only): evaluations of ρ(h), candidates.
+// The census of one particle's solve (COUNT only): evaluations of ρ(h), candidates examined
+// and accepted over them, and candidates read from the neighbour view.
 var<private> evaluations: u32;
 var<private> visited: u32;
 var<private> accepted: u32;
+var<private> read: u32;
 
-// The row spans of a point without mirror images, found once for a search radius `spans_reach`
-// (0 before the first) and reused by every evaluation whose h is within it: a span clipped to
-// a larger radius holds the same candidates within h, in the same order.
-var<private> spans: array<vec2<u32>, ROWS>;
-var<private> spans_reach: f32;
-var<private> spans_rows: u32;
+// The neighbours of a point without mirror images within `near_reach` (0 before the first
+// search), as (r, m_j) in the order of the search, found once and reused by every evaluation
+// whose h is within that reach: the sums over r < h of the list are those of the search, in
+// the same order, bit for bit, and an evaluation streams a short list instead of gathering
+// each candidate's position again. A point with more than NEAR_MAX of them searches each time.
+const NEAR_MAX: u32 = 64u;
+var<private> near: array<vec2<f32>, NEAR_MAX>;
+var<private> near_count: u32;
+var<private> near_reach: f32;
 
 // `sum` plus (m_j W, m_j ∂W/∂h) of each slot of one row span in turn, at q for support h (one
 // running sum over the rows, so the additions keep their order).
@@ -22,6 +27,7 @@ fn span_sums(sum: vec2<f32>, q: vec2<f32>, span: vec2<u32>, h: f32, sup: Support
     var s = sum;
     if (COUNT) {
         visited += span.y - span.x;
+        read += span.y - span.x;
     }
     for (var j = span.x; j < span.y; j++) {
         let c = textureLoad(nb_pos, nb_texel(j), 0);
@@ -40,17 +46,39 @@ fn span_sums(sum: vec2<f32>, q: vec2<f32>, span: vec2<u32>, h: f32, sup: Support
 fn sums(x: vec2<f32>, h: f32) -> vec4<f32> {
     var s = vec2<f32>(0.0);
     let sup = support(h);
-    if (image_set(x) == 9u) {
-        if (!(h <= spans_reach)) {
-            // A little over h, so that a converged Newton step's h is within it.
-            spans_reach = min(h * (1.0 + 2.0 * prm.newton_tol), radius());
-            spans_rows = rows_within(spans_reach);
-            for (var k = 0u; k < spans_rows; k++) {
-                spans[k] = search_row_within(x, k, spans_reach).span;
+    if (image_set(x) == 9u && !(h <= near_reach)) {
+        // A little over h, so that a converged Newton step's h is within it.
+        near_reach = min(h * (1.0 + 2.0 * prm.newton_tol), radius());
+        near_count = 0u;
+        for (var k = 0u; k < rows_within(near_reach); k++) {
+            let span = search_row_within(x, k, near_reach).span;
+            if (COUNT) {
+                read += span.y - span.x;
+            }
+            for (var j = span.x; j < span.y; j++) {
+                let c = textureLoad(nb_pos, nb_texel(j), 0);
+                let r = distance(x, c.xy);
+                if (r < near_reach) {
+                    if (near_count < NEAR_MAX) {
+                        near[near_count] = vec2<f32>(r, c.z);
+                    }
+                    near_count += 1u;
+                }
             }
         }
-        for (var k = 0u; k < spans_rows; k++) {
-            s = span_sums(s, x, spans[k], h, sup);
+    }
+    if (image_set(x) == 9u && near_count <= NEAR_MAX) {
+        for (var n = 0u; n < near_count; n++) {
+            let c = near[n];
+            if (COUNT) {
+                visited += 1u;
+            }
+            if (c.x < h) {
+                s += c.y * w_dwdh(c.x, sup);
+                if (COUNT) {
+                    accepted += 1u;
+                }
+            }
         }
     } else {
         for (var k = 0u; k < search_rows(x, h); k++) {
@@ -102,6 +130,7 @@ fn density(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
             atomicAdd(&ctl.census[0], evaluations);
             atomicAdd(&ctl.census[1], visited);
             atomicAdd(&ctl.census[2], accepted);
+            atomicAdd(&ctl.census[5], read);
         }
     }
 }
@@ -109,7 +138,7 @@ fn density(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
 // ρ, h and Ω of sheet particle i, stored in mr; returns h.
 fn solve(i: u32) -> f32 {
     let x = pv[i].xy;
-    spans_reach = 0.0;
+    near_reach = 0.0;
     let m = mr[i].x;
     // h = h0 (ρ0/ρ)^½ with ρ0 = m/A, A the rest area kept in ax.w (Particles::area).
     let h0_rho0 = prm.h0 * prm.h0 * m / ax[i].w;

@@ -51,7 +51,8 @@ fn forces_cells(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
         for (var y = max(cy - REACH, 0); y <= min(cy + REACH, ny - 1); y++) {
             block = max(block, atomicLoad(&cells[cursor(u32(y) * sgrid.nx + cx)]));
         }
-        textureStore(cell_view_out, nb_texel(c), vec4<u32>(cell_start[c], block, 0u, 0u));
+        let own = atomicLoad(&cells[c]);
+        textureStore(cell_view_out, nb_texel(c), vec4<u32>(cell_start[c], block, own, 0u));
     }
 }
 
@@ -161,82 +162,95 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
         var row_gradient = vec2<f32>(0.0);
         var row_volumes = vec2<f32>(0.0);
         var row_mass = vec2<f32>(0.0);
-        if (COUNT) {
-            visited += row.span.y - row.span.x;
-        }
-        for (var j = row.span.x; j < row.span.y; j++) {
-            if (row.image == 0u && j == i) {
-                continue;
-            }
-            // The views of j (forces_views): (x, y, m, h), then (vx, vy, ρ, η or Ω).
-            let pm = textureLoad(nb_pm, nb_texel(j), 0);
-            let pj = pm.xy;
-            let x = row.q - pj;
-            let r = length(x);
-            let hj = pm.w;
-            if (r >= max(hi, hj) || r <= 0.0) {
+        // Cell by cell, a cell skipped where the disc of max(h_i, its largest h) misses it:
+        // its candidates all lie at r ≥ max(h_i, h_j).
+        var here = textureLoad(cell_view, nb_texel(row.cells.x), 0);
+        for (var c = row.cells.x; c < row.cells.y; c++) {
+            let next = textureLoad(cell_view, nb_texel(c + 1u), 0);
+            let first = here.x;
+            let own = bitcast<f32>(here.z);
+            here = next;
+            let cx = i32(c) - row.cy * i32(sgrid.nx);
+            if (!cell_meets(row.q, cx, row.cy, inflated(max(hi, own)))) {
                 continue;
             }
             if (COUNT) {
-                accepted += 1u;
+                visited += next.x - first;
             }
-            let vr = textureLoad(nb_vr, nb_texel(j), 0);
-            let mj = pm.z;
-            let rj = vr.z;
-            let gi = grad_factor(r, hi) * x;
-            let gj = grad_factor(r, hj) * x;
-            if (PRESSURE == 1u) {
-                b -= mj * (gas_p(ri) + gas_p(rj)) / (2.0 * rj * ri) * gi;
-            } else if (BED >= 1u) {
-                // A mirror image carries its source's bed and fill (the CPU's ghost particle):
-                // η_j and 1/f_j are forces_views', at j's own position. Away from walls
-                // 1/f_j = 1 and the term is the pairwise form's, bit for bit.
-                var inv_fill = 1.0;
-                if (WALLED) {
-                    inv_fill = textureLoad(nb_pos, nb_texel(j), 0).w;
+            for (var j = first; j < next.x; j++) {
+                if (row.image == 0u && j == i) {
+                    continue;
                 }
-                let deta = vr.w - eta_i;
-                b -= g * (mj / rj) * inv_fill * deta * gi;
-                // Between particles of very unequal mass the depth part of that difference has
-                // no reaction: blend in the momentum-conserving pressure pair.
-                if (MOMENTUM) {
-                    let lam = momentum_weight(mi, mj, deta, deta - (rj - ri) / rw);
-                    if (lam > 0.0) {
-                        let depth_part = -g * (mj / rj) * inv_fill * (rj - ri) / rw * gi;
-                        let conserving = -g / (2.0 * rw) * mj * (gi + gj);
-                        b += lam * (conserving - depth_part);
+                // The views of j (forces_views): (x, y, m, h), then (vx, vy, ρ, η or Ω).
+                let pm = textureLoad(nb_pm, nb_texel(j), 0);
+                let pj = pm.xy;
+                let x = row.q - pj;
+                let r = length(x);
+                let hj = pm.w;
+                if (r >= max(hi, hj) || r <= 0.0) {
+                    continue;
+                }
+                if (COUNT) {
+                    accepted += 1u;
+                }
+                let vr = textureLoad(nb_vr, nb_texel(j), 0);
+                let mj = pm.z;
+                let rj = vr.z;
+                let gi = grad_factor(r, hi) * x;
+                let gj = grad_factor(r, hj) * x;
+                if (PRESSURE == 1u) {
+                    b -= mj * (gas_p(ri) + gas_p(rj)) / (2.0 * rj * ri) * gi;
+                } else if (BED >= 1u) {
+                    // A mirror image carries its source's bed and fill (the CPU's ghost particle):
+                    // η_j and 1/f_j are forces_views', at j's own position. Away from walls
+                    // 1/f_j = 1 and the term is the pairwise form's, bit for bit.
+                    var inv_fill = 1.0;
+                    if (WALLED) {
+                        inv_fill = textureLoad(nb_pos, nb_texel(j), 0).w;
                     }
-                }
-                if (walled && r < hi) {
-                    let v = mj / rj;
-                    let vw = v * kernel_w(r, hi);
-                    level += vec3<f32>(vw * deta, vw * rj / rw, vw);
-                    row_offset -= vw * x;
-                    row_gradient += v * deta * gi;
-                    spread += v * abs(dot(gi, x));
-                    row_volumes += v * inv_fill * gi;
-                    row_mass += mj * gi;
-                }
-            } else {
-                b -= g / (2.0 * rw) * mj * (gi / oi + gj / vr.w);
-            }
-            if (VISCOSITY != 0u) {
-                let vij = vq - vr.xy;
-                let vx = dot(vij, x);
-                if (VISCOSITY == 1u) {
-                    b -= prm.mu / ri * mj / rj * vij * visc_laplacian(r, hi);
-                } else if (vx < 0.0) {
-                    let hb = 0.5 * (hi + hj);
-                    let cb = 0.5 * (ci + wave_speed(rj));
-                    let rb = 0.5 * (ri + rj);
-                    var pij = 0.0;
-                    if (VISCOSITY == 2u) {
-                        let mu = hb * vx / (r * r + 0.01 * hb * hb);
-                        pij = (prm.beta_visc * mu - prm.alpha_visc * cb) * mu / rb;
-                    } else {
-                        pij = -prm.alpha_visc * cb * vx / r / rb;
+                    let deta = vr.w - eta_i;
+                    b -= g * (mj / rj) * inv_fill * deta * gi;
+                    // Between particles of very unequal mass the depth part of that difference has
+                    // no reaction: blend in the momentum-conserving pressure pair.
+                    if (MOMENTUM) {
+                        let lam = momentum_weight(mi, mj, deta, deta - (rj - ri) / rw);
+                        if (lam > 0.0) {
+                            let depth_part = -g * (mj / rj) * inv_fill * (rj - ri) / rw * gi;
+                            let conserving = -g / (2.0 * rw) * mj * (gi + gj);
+                            b += lam * (conserving - depth_part);
+                        }
                     }
-                    b -= mj * pij * 0.5 * (gi + gj);
+                    if (walled && r < hi) {
+                        let v = mj / rj;
+                        let vw = v * kernel_w(r, hi);
+                        level += vec3<f32>(vw * deta, vw * rj / rw, vw);
+                        row_offset -= vw * x;
+                        row_gradient += v * deta * gi;
+                        spread += v * abs(dot(gi, x));
+                        row_volumes += v * inv_fill * gi;
+                        row_mass += mj * gi;
+                    }
+                } else {
+                    b -= g / (2.0 * rw) * mj * (gi / oi + gj / vr.w);
+                }
+                if (VISCOSITY != 0u) {
+                    let vij = vq - vr.xy;
+                    let vx = dot(vij, x);
+                    if (VISCOSITY == 1u) {
+                        b -= prm.mu / ri * mj / rj * vij * visc_laplacian(r, hi);
+                    } else if (vx < 0.0) {
+                        let hb = 0.5 * (hi + hj);
+                        let cb = 0.5 * (ci + wave_speed(rj));
+                        let rb = 0.5 * (ri + rj);
+                        var pij = 0.0;
+                        if (VISCOSITY == 2u) {
+                            let mu = hb * vx / (r * r + 0.01 * hb * hb);
+                            pij = (prm.beta_visc * mu - prm.alpha_visc * cb) * mu / rb;
+                        } else {
+                            pij = -prm.alpha_visc * cb * vx / r / rb;
+                        }
+                        b -= mj * pij * 0.5 * (gi + gj);
+                    }
                 }
             }
         }

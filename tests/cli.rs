@@ -767,6 +767,11 @@ fn the_scene_bench_explains_its_gpu_step() {
     );
     assert!(accepted > 5.0 && visited >= accepted, "{census}");
     assert!(census["density_evaluations"].as_f64().unwrap() >= 1.0);
+    // Every accepted neighbour was read from the view by some search.
+    assert!(
+        census["density_read"].as_f64().unwrap() >= census["density_accepted"].as_f64().unwrap(),
+        "{census}"
+    );
     assert!(gpu["reference_bound"][0].as_f64().unwrap() > 0.0);
     assert_eq!(gpu["particles_end"], 2400);
     let cpu = row("cpu");

@@ -318,11 +318,12 @@ fn print_explained(
     }
     if let Some(c) = census {
         println!(
-            "        neighbours per particle: density {:.2} evaluations × {:.1} visited / {:.1} accepted ({:.0} %); forces {:.1} visited / {:.1} accepted ({:.0} %)",
+            "        neighbours per particle: density {:.2} evaluations × {:.1} examined / {:.1} accepted ({:.0} %), {:.1} read from the view; forces {:.1} visited / {:.1} accepted ({:.0} %)",
             c.density_evaluations,
             c.density_visited,
             c.density_accepted,
             100.0 * c.density_accepted / c.density_visited.max(1e-9),
+            c.density_read,
             c.forces_visited,
             c.forces_accepted,
             100.0 * c.forces_accepted / c.forces_visited.max(1e-9)

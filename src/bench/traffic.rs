@@ -7,7 +7,7 @@
 //!   are left out (they scale with cells, not particles). This is the traffic of a pass whose
 //!   neighbour reads all hit the cache.
 //! - **gathered**: the neighbour reads the census counts, one 16-byte texel of a neighbour view
-//!   per fetch (density: (x, y, m) per candidate visited, for each evaluation of ρ(h); forces:
+//!   per fetch (density: (x, y, m) per candidate read from the view by a search; forces:
 //!   (x, y, m, h) per candidate, (vx, vy, ρ, Ω) per accepted, and 1/(1 − B) per accepted with
 //!   the balanced bed's wall term). This is the extra traffic if none of them hit the cache.
 
@@ -88,7 +88,7 @@ pub fn traffic(census: &Census) -> Vec<PassTraffic> {
                 })
                 .sum();
             let gathered = match pass {
-                "density" => census.density_evaluations * 16.0 * census.density_visited,
+                "density" => 16.0 * census.density_read,
                 "forces" => {
                     16.0 * (census.forces_visited
                         + census.forces_texels_accepted * census.forces_accepted)
@@ -115,13 +115,14 @@ mod tests {
             density_evaluations: 3.0,
             density_visited: 40.0,
             density_accepted: 20.0,
+            density_read: 45.0,
             forces_visited: 50.0,
             forces_accepted: 25.0,
             forces_texels_accepted: 1.0,
         };
         let t = traffic(&census);
         let density = t.iter().find(|p| p.pass == "density").unwrap();
-        assert_eq!(density.gathered_bytes, 3.0 * 16.0 * 40.0);
+        assert_eq!(density.gathered_bytes, 16.0 * 45.0);
         let forces = t.iter().find(|p| p.pass == "forces").unwrap();
         assert_eq!(forces.gathered_bytes, 16.0 * (50.0 + 25.0));
         // The wall term reads each accepted neighbour's 1/(1 − B) as well.

@@ -107,7 +107,8 @@ pub struct Control {
     pub elapsed: f32,
     pub next_id: u32,
     /// Neighbour census of a counting pass (`freshet bench`): density evaluations, density
-    /// candidates visited and accepted, forces candidates visited and accepted.
+    /// candidates examined and accepted, forces candidates visited and accepted, density
+    /// candidates read from the neighbour view.
     pub census: [u32; 8],
     /// This step's grid window: its first cell (from the domain's origin), and the sheet's
     /// cell bounds the sort reduces for it (reset to [`EMPTY_BOUNDS`] after use).

@@ -21,9 +21,13 @@ pub struct Census {
     pub particles: u32,
     /// Evaluations of ρ(h) per particle (the Newton solve's).
     pub density_evaluations: f64,
-    /// Candidates visited and accepted per evaluation.
+    /// Candidates examined and accepted per evaluation (from the particle's neighbour list
+    /// where it has one, else from the search).
     pub density_visited: f64,
     pub density_accepted: f64,
+    /// Candidates read from the neighbour view per particle: the searches that build the
+    /// list, or every evaluation's search where there is none.
+    pub density_read: f64,
     /// Candidates visited and accepted by the pair loop, per particle.
     pub forces_visited: f64,
     pub forces_accepted: f64,
@@ -203,6 +207,7 @@ impl GpuBackend {
             density_evaluations: w[0] as f64 / sheet,
             density_visited: w[1] as f64 / evals,
             density_accepted: w[2] as f64 / evals,
+            density_read: w[5] as f64 / sheet,
             forces_visited: w[3] as f64 / sheet,
             forces_accepted: w[4] as f64 / sheet,
             forces_texels_accepted: if self.wall_term() { 2.0 } else { 1.0 },
