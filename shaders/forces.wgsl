@@ -102,6 +102,11 @@ fn momentum_weight(mi: f32, mj: f32, deta: f32, dbed: f32) -> f32 {
 // The balanced bed next to boundary particles (WallTerm in src/cpu/forces.rs).
 override WALLED: bool = PRESSURE == 0u && BED == 1u && BOUNDARY;
 
+// The pair loop goes cell by cell where its reach exceeds h_i by more than this factor: there
+// cells whose particles' h are all small may be skipped; elsewhere a cell's extra loads cost
+// more than they spare.
+const BY_CELL: f32 = 1.25;
+
 // The census of one particle's pair loop (COUNT only).
 var<private> visited: u32;
 var<private> accepted: u32;
@@ -154,6 +159,7 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     // are those of the full search, bit for bit.
     let block = bitcast<f32>(textureLoad(cell_view, nb_texel(cell_index(pi)), 0).y);
     let reach = min(max(hi, block), bitcast<f32>(atomicLoad(&ctl.hmax_bits)));
+    let by_cell = reach > BY_CELL * hi;
     for (var k = 0u; k < search_rows(pi, reach); k++) {
         let row = search_row_within(pi, k, reach);
         let vq = row.s * vi;
@@ -162,22 +168,34 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
         var row_gradient = vec2<f32>(0.0);
         var row_volumes = vec2<f32>(0.0);
         var row_mass = vec2<f32>(0.0);
-        // Cell by cell, a cell skipped where the disc of max(h_i, its largest h) misses it:
-        // its candidates all lie at r ≥ max(h_i, h_j).
-        var here = textureLoad(cell_view, nb_texel(row.cells.x), 0);
-        for (var c = row.cells.x; c < row.cells.y; c++) {
-            let next = textureLoad(cell_view, nb_texel(c + 1u), 0);
-            let first = here.x;
-            let own = bitcast<f32>(here.z);
-            here = next;
-            let cx = i32(c) - row.cy * i32(sgrid.nx);
-            if (!cell_meets(row.q, cx, row.cy, inflated(max(hi, own)))) {
-                continue;
+        // The row's span at once, or cell by cell where the block's largest h is well over
+        // h_i: then a cell is skipped where the disc of max(h_i, its own largest h) misses
+        // it, for its candidates all lie at r ≥ max(h_i, h_j).
+        var c = row.cells.x;
+        var c_end = min(c + 1u, row.cells.y);
+        var here = vec4<u32>(0u);
+        if (by_cell) {
+            c_end = row.cells.y;
+            here = textureLoad(cell_view, nb_texel(c), 0);
+        }
+        for (; c < c_end; c++) {
+            var first = row.span.x;
+            var end = row.span.y;
+            if (by_cell) {
+                let next = textureLoad(cell_view, nb_texel(c + 1u), 0);
+                first = here.x;
+                end = next.x;
+                let own = bitcast<f32>(here.z);
+                here = next;
+                let cx = i32(c) - row.cy * i32(sgrid.nx);
+                if (max(hi, own) < reach && !cell_meets(row.q, cx, row.cy, inflated(max(hi, own)))) {
+                    continue;
+                }
             }
             if (COUNT) {
-                visited += next.x - first;
+                visited += end - first;
             }
-            for (var j = first; j < next.x; j++) {
+            for (var j = first; j < end; j++) {
                 if (row.image == 0u && j == i) {
                     continue;
                 }
