@@ -46,7 +46,8 @@ fn span_sums(sum: vec2<f32>, q: vec2<f32>, span: vec2<u32>, h: f32, sup: Support
 fn sums(x: vec2<f32>, h: f32) -> vec4<f32> {
     var s = vec2<f32>(0.0);
     let sup = support(h);
-    if (image_set(x) == 9u && !(h <= near_reach)) {
+    let listed = image_set(x) == 9u;
+    if (listed && !(h <= near_reach)) {
         // A little over h, so that a converged Newton step's h is within it.
         near_reach = min(h * (1.0 + 2.0 * prm.newton_tol), radius());
         near_count = 0u;
@@ -67,7 +68,7 @@ fn sums(x: vec2<f32>, h: f32) -> vec4<f32> {
             }
         }
     }
-    if (image_set(x) == 9u && near_count <= NEAR_MAX) {
+    if (listed && near_count <= NEAR_MAX) {
         for (var n = 0u; n < near_count; n++) {
             let c = near[n];
             if (COUNT) {
