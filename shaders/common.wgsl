@@ -599,27 +599,32 @@ fn search_row_within(x: vec2<f32>, k: u32, reach: f32) -> Row {
     let cell = sgrid.cell;
     let lowest = max(i32(floor((q.y - rr) / cell)) - sgrid.gy0, c.y - REACH);
     let cy = lowest + i32(k % per_image);
-    // The half-width of the disc over the row's band of y (its place in the domain).
-    let ay = cy + sgrid.gy0;
-    let w = band_half_width(q.y, f32(ay) * cell, f32(ay + 1) * cell, rr);
-    if (w < 0.0 || cy > c.y + REACH) {
+    let cols = disc_columns(q, cy, rr);
+    if (cols.x > cols.y || cy > c.y + REACH) {
         return Row(q, im.xy, im.zw, vec2<u32>(0u), e, vec2<u32>(0u), cy);
     }
-    let a = max(i32(floor((q.x - w) / cell)) - sgrid.gx0, c.x - REACH);
-    let b = min(i32(floor((q.x + w) / cell)) - sgrid.gx0, c.x + REACH);
-    let cells = cols_cells(a, b, cy);
+    let cells = cols_cells(max(cols.x, c.x - REACH), min(cols.y, c.x + REACH), cy);
     return Row(q, im.xy, im.zw, cells_span(cells), e, cells, cy);
 }
 
-// Whether the disc of radius rr (inflated) around q meets column cx of grid row cy, by the
-// same arithmetic as search_row_within's clip of the row's columns.
-fn cell_meets(q: vec2<f32>, cx: i32, cy: i32, rr: f32) -> bool {
+// The window columns of grid row cy that the disc of radius rr (inflated) around q meets,
+// from the disc's half-width over the row's band of y (its place in the domain); first > last
+// where the disc misses the band.
+fn disc_columns(q: vec2<f32>, cy: i32, rr: f32) -> vec2<i32> {
     let cell = sgrid.cell;
     let ay = cy + sgrid.gy0;
     let w = band_half_width(q.y, f32(ay) * cell, f32(ay + 1) * cell, rr);
-    let a = i32(floor((q.x - w) / cell)) - sgrid.gx0;
-    let b = i32(floor((q.x + w) / cell)) - sgrid.gx0;
-    return w >= 0.0 && a <= cx && cx <= b;
+    if (w < 0.0) {
+        return vec2<i32>(1, 0);
+    }
+    return vec2<i32>(i32(floor((q.x - w) / cell)), i32(floor((q.x + w) / cell))) - sgrid.gx0;
+}
+
+// Whether the disc of radius rr (inflated) around q meets column cx of grid row cy: the row
+// clip's own arithmetic (disc_columns).
+fn cell_meets(q: vec2<f32>, cx: i32, cy: i32, rr: f32) -> bool {
+    let cols = disc_columns(q, cy, rr);
+    return cols.x <= cx && cx <= cols.y;
 }
 
 // (Σ_j m_j W(x − x_j, h_j), Σ_j m_j W |v_j|) over the sheet and its mirror images: depth × ρw
