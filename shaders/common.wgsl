@@ -69,6 +69,12 @@ struct Params {
     tny: u32,
     tdx: f32,
     tdy: f32,
+    // Half a terrain cell split as hi + lo, hi with few enough bits that (2k + 1) hi is exact
+    // for every node k (node_offset).
+    thx: f32,
+    tlx: f32,
+    thy: f32,
+    tly: f32,
     // Static grid of the boundary particles.
     bnx: u32,
     bny: u32,
@@ -362,13 +368,14 @@ fn bed_sample(p: vec2<f32>) -> vec3<f32> {
     let j0 = min(u32(fy), max(prm.tny, 2u) - 2u);
     let i1 = min(i0 + 1u, prm.tnx - 1u);
     let j1 = min(j0 + 1u, prm.tny - 1u);
-    let tx = fx - f32(i0);
-    let ty = fy - f32(j0);
+    let tx = clamp(node_offset(p.x, i0, prm.thx, prm.tlx) / prm.tdx, 0.0, f32(prm.tnx - 1u - i0));
+    let ty = clamp(node_offset(p.y, j0, prm.thy, prm.tly) / prm.tdy, 0.0, f32(prm.tny - 1u - j0));
     let z00 = tz(i0, j0);
     let z10 = tz(i1, j0);
     let z01 = tz(i0, j1);
     let z11 = tz(i1, j1);
-    let hgt = z00 * (1.0 - tx) * (1.0 - ty) + z10 * tx * (1.0 - ty) + z01 * (1.0 - tx) * ty + z11 * tx * ty;
+    // The node's height plus small corrections: one rounding at the height's magnitude.
+    let hgt = z00 + (tx * (z10 - z00) + ty * ((z01 - z00) + tx * ((z11 - z01) - (z10 - z00))));
     var gx = 0.0;
     var gy = 0.0;
     if (ux > 0.0 && ux < f32(prm.tnx - 1u) && i1 != i0) {
@@ -378,6 +385,14 @@ fn bed_sample(p: vec2<f32>) -> vec3<f32> {
         gy = ((z01 - z00) * (1.0 - tx) + (z11 - z10) * tx) / prm.tdy;
     }
     return vec3<f32>(hgt, gx, gy);
+}
+
+// x minus the position of terrain node k, (2k + 1) half cells, without the rounding of a
+// position far from the origin (x / tdx is off by 2e-3 m at 30 km, and the bed with it by the
+// slope times that): the half cell is split so that (2k + 1) hi is exact (StepParams::thx).
+fn node_offset(x: f32, k: u32, hi: f32, lo: f32) -> f32 {
+    let m = f32(2u * k + 1u);
+    return (x - m * hi) - m * lo;
 }
 
 fn height_at(p: vec2<f32>) -> f32 {

@@ -340,6 +340,35 @@ fn gpu_lakes_stay_at_rest() {
     }
 }
 
+/// A lake 25 km from the origin of a 32 km bowl: there f32 positions are 2 mm apart, so the
+/// lattice is placed on the f32 grid before it is balanced, and the bed is sampled from the
+/// position's offset to its terrain node rather than from x / dx. Without the two the lake
+/// reached p99 1.5e-4 m/s by 120 s (max 1.9e-4); with them 1.05e-5 (1.3e-5).
+#[test]
+fn a_lake_far_from_the_origin_stays_at_rest_in_f32() {
+    let text = "[terrain]\nkind = \"bowl\"\nsize = [31937.3, 31937.3]\ncell = 74.3\n\
+        bowl_depth = 60.0\nbowl_radius = 6000.0\ncenter = [25000.0, 25000.0]\n\
+        [particles]\nspacing = 237.0\n[time]\nend = 120.0\noutput_every = 20.0\n\
+        [[water]]\nregion = { rect = [-1e9, -1e9, 1e9, 1e9] }\nlevel = -10.0\n";
+    let s = Scene::from_text(text, "far.toml", "far", std::path::Path::new("."), &[]).unwrap();
+    let Some(mut g) = gpu(&s) else {
+        return;
+    };
+    g.advance_to(120.0).unwrap();
+    let st = g.stats().unwrap();
+    eprintln!(
+        "far lake at 120 s: max {:.2e}, p99 {:.2e} m/s ({} particles)",
+        st.max_speed, st.p99_speed, st.active
+    );
+    assert!(st.active > 1500, "{} particles", st.active);
+    assert!(
+        st.p99_speed <= 5e-5 && st.max_speed <= 6e-5,
+        "p99 {:.2e}, max {:.2e} m/s",
+        st.p99_speed,
+        st.max_speed
+    );
+}
+
 /// The up-front limits check names the buffer that does not fit, its size, the limit, and the
 /// largest particle count that would fit (WebGPU's default limits: 128 MiB per storage buffer).
 #[test]

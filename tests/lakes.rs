@@ -81,11 +81,15 @@ fn the_lattice_spans_the_domain_in_whole_cells() {
     let (cx, cy) = (w / (w / s.spacing).round(), h / (h / s.spacing).round());
     assert!((cx / s.spacing - 1.0).abs() < 0.5 / (w / s.spacing).round());
     // Every particle at a cell centre: each closed edge is half a cell from its nearest ones.
+    // The centre is rounded to f32, so that the GPU holds the balanced state exactly.
     for p in &snap.pos {
-        let (fx, fy) = (p.x / cx - 0.5, p.y / cy - 0.5);
+        let centre = |x: f64, c: f64| ((x / c - 0.5).round() + 0.5) * c;
+        let on_f32 = |x: f64, c: f64| centre(x, c) as f32 as f64;
         assert!(
-            (fx - fx.round()).abs() < 1e-6 && (fy - fy.round()).abs() < 1e-6,
-            "{p}"
+            p.x == on_f32(p.x, cx) && p.y == on_f32(p.y, cy),
+            "{p}: cell centre ({}, {})",
+            centre(p.x, cx),
+            centre(p.y, cy)
         );
         assert!(p.x >= 0.5 * cx - 1e-6 && p.x <= w - 0.5 * cx + 1e-6, "{p}");
     }

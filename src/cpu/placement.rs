@@ -31,7 +31,13 @@ impl CpuBackend {
             let j1 = (hi.y / cell.y).ceil() as i64;
             for j in j0..j1 {
                 for i in i0..i1 {
-                    let p = DVec2::new((i as f64 + 0.5) * cell.x, (j as f64 + 0.5) * cell.y);
+                    let mut p = DVec2::new((i as f64 + 0.5) * cell.x, (j as f64 + 0.5) * cell.y);
+                    if wb.balance {
+                        // On the f32 grid, so that both backends hold the state that balancing
+                        // makes: rounded after it, Jacksboro's lake 30 km from the origin moved
+                        // by up to 2 mm on the GPU and left rest from that (0.79 m/s by 300 s).
+                        p = p.as_vec2().as_dvec2();
+                    }
                     if !wb.region.contains(p) || self.emitter.blocked(p) || self.hugs_a_wall(p, gap)
                     {
                         continue;

@@ -28,6 +28,12 @@ pub struct StepParams {
     pub tny: u32,
     pub tdx: f32,
     pub tdy: f32,
+    /// Half a terrain cell along x as hi + lo, hi exact times every odd node multiple
+    /// ([`split_half_cell`]); y likewise.
+    pub thx: f32,
+    pub tlx: f32,
+    pub thy: f32,
+    pub tly: f32,
     pub bnx: u32,
     pub bny: u32,
     pub bcell: f32,
@@ -55,6 +61,18 @@ pub struct StepParams {
     pub n_inflows: u32,
     pub capacity: u32,
     pub pad: u32,
+}
+
+/// Half of a terrain cell `d` split as hi + lo with hi of so few significant bits that
+/// (2k + 1) hi is exact in f32 for every node k < n: the shaders' `node_offset` then places a
+/// position in its cell to f32 precision of the cell, not of the position.
+pub fn split_half_cell(d: f64, n: usize) -> (f32, f32) {
+    let half = d / 2.0;
+    let multiplier_bits = (2 * n as u64 + 1).ilog2() + 1;
+    let bits = 24i32.saturating_sub(multiplier_bits as i32).max(1);
+    let scale = 2f64.powi(half.log2().floor() as i32 - bits + 1);
+    let hi = (half / scale).round() * scale;
+    (hi as f32, (half - hi) as f32)
 }
 
 /// Byte offset of `n_items` in [`StepParams`] (the host rewrites it per probe/stats call).
@@ -924,4 +942,28 @@ pub fn kernels(
             })
             .collect()
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::split_half_cell;
+
+    /// Every odd multiple of hi up to the grid's last node is exact in f32, and hi + lo is
+    /// half the cell to f32 precision of the sum.
+    #[test]
+    fn the_half_cell_split_is_exact_at_every_node() {
+        for (d, n) in [
+            (74.48475548871765, 403),
+            (92.145, 344),
+            (0.05, 16384),
+            (25.0, 399),
+        ] {
+            let (hi, lo) = split_half_cell(d, n);
+            assert!(((hi as f64 + lo as f64) - d / 2.0).abs() <= d * 1e-9, "{d}");
+            for k in 0..n as u64 {
+                let m = (2 * k + 1) as f64;
+                assert_eq!((m as f32 * hi) as f64, m * hi as f64, "{d}, node {k}");
+            }
+        }
+    }
 }

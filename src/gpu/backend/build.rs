@@ -15,7 +15,8 @@ use crate::gpu::integrate::IntegratePass;
 use crate::gpu::merge::MergePass;
 use crate::gpu::probe::ProbePass;
 use crate::gpu::resident::{
-    feature_constants, Features, Layouts, Resident, Sizes, StaticData, StepParams, NB_WIDTH,
+    feature_constants, split_half_cell, Features, Layouts, Resident, Sizes, StaticData, StepParams,
+    NB_WIDTH,
 };
 use crate::gpu::sort::SortPass;
 use crate::gpu::stats::StatsPass;
@@ -287,12 +288,18 @@ impl GpuBackend {
         let max_cells = max_cells(&prm)?;
         let tf = scene.terrain.clone();
         let r = &tables.ranges;
+        let (thx, tlx) = split_half_cell(tf.dx, tf.nx);
+        let (thy, tly) = split_half_cell(tf.dy, tf.ny);
         let params = StepParams {
             sim: prm,
             tnx: tf.nx as u32,
             tny: tf.ny as u32,
             tdx: tf.dx as f32,
             tdy: tf.dy as f32,
+            thx,
+            tlx,
+            thy,
+            tly,
             bnx: tables.bnx as u32,
             bny: tables.bny as u32,
             bcell: tables.bcell as f32,
