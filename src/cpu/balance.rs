@@ -31,8 +31,9 @@ use crate::state::retain_marked;
 /// Largest |ρ_i / t_i − 1| accepted.
 const TOLERANCE: f64 = 1e-12;
 /// A particle that supplies less than this share of its own density, and would need less mass
-/// still, is dropped (its stated depth is held by its neighbours' kernels). An interior particle
-/// of the lattice supplies about 0.3 (Wendland, h0 = 2.66 Δx).
+/// still, has its held h shrunk (down to h_min), then is dropped (its stated depth is held by
+/// its neighbours' kernels). An interior particle of the lattice supplies about 0.3
+/// (Wendland, h0 = 2.66 Δx).
 const SELF_SHARE_DROP: f64 = 0.05;
 /// Sweeps before a lake is refused.
 const MAX_SWEEPS: usize = 400;
@@ -156,8 +157,6 @@ impl CpuBackend {
                 break;
             }
             sweeps += 1;
-            // Shoreline particles that supply almost none of their own density and would need
-            // less mass still: no positive mass balances them.
             // Shoreline particles that supply almost none of their own density and would need
             // less mass still: a smaller kernel makes their density their own (down to h_min),
             // else they are dropped.
