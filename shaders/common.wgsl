@@ -26,6 +26,8 @@ override COUNT: bool = false;    // count neighbour candidates into ctl.census (
 override MERGE: bool = false;    // overrun particles are absorbed (merge.wgsl)
 override MERGE_LIGHT: f32 = 0.0; // the heaviest mass that may be absorbed
 override MOMENTUM: bool = false; // masses span more than momentum_ratio (forces.wgsl)
+override STILL: bool = false;    // the balanced bed's still-water form (forces.wgsl)
+override REST_RATE: f32 = 0.0;   // its 1/τ (model.rest_time)
 
 struct Params {
     // SimParams (src/model/params.rs), field for field (tests/layout.rs pins the offsets). Its
@@ -179,8 +181,9 @@ struct Control {
 @group(0) @binding(0) var<uniform> prm: Params;
 @group(0) @binding(1) var<storage, read_write> ctl: Control;
 @group(0) @binding(2) var<storage, read_write> dts: array<f32>;
-// Current particle set: (x, y, vx, vy), (m, ρ, h, Ω), (prev x, prev y, z, vz),
-// (ax, ay, restraint, -), id.
+// Current particle set: (x, y, vx, vy), (m, ρ, h, Ω), (prev x, prev y, z, w), (ax, ay,
+// restraint, rest area), id; w is vz in the air and the rest level η̂ on the sheet
+// (UNSET_LEVEL until the particle's first forces pass there).
 @group(0) @binding(3) var<storage, read_write> pv: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> mr: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read_write> pz: array<vec4<f32>>;
@@ -249,6 +252,7 @@ fn nb_texel(s: u32) -> vec2<u32> {
 
 const PI: f32 = 3.14159265358979;
 const SHEET: f32 = -3.0e38;
+const UNSET_LEVEL: f32 = -3.0e38;
 const DEAD: f32 = 3.0e38;
 const WEST: u32 = 1u;
 const EAST: u32 = 2u;

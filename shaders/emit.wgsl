@@ -102,7 +102,7 @@ fn emit_particles() {
             ctl.n_prev = slot + 1u;
             pv[slot] = vec4<f32>(p, vel);
             mr[slot] = vec4<f32>(prm.water_density * vp, depth * prm.water_density, prm.h0, 1.0);
-            pz[slot] = vec4<f32>(p, SHEET, 0.0);
+            pz[slot] = vec4<f32>(p, SHEET, UNSET_LEVEL);
             ax[slot] = vec4<f32>(0.0, 0.0, 0.0, prm.spacing2);
             ids[slot] = ctl.next_id;
             ctl.next_id += 1u;

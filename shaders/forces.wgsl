@@ -75,11 +75,28 @@ fn forces_views(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     }
     textureStore(nb_vr_out, nb_texel(i), vec4<f32>(p.zw, m.y, w));
     // The balanced surface gradient weighs each neighbour l by 1 / f_l, f_l = 1 − Σ V_k W at
-    // its final h (the density's, bit for bit): into the free slot of the density's view, which
-    // the density pass has finished reading.
+    // its final h (the density's, bit for bit), and the still-water form reads its lag
+    // ℓ_l = η_l − η̂_l and ℓ_l / Ω_l: into the density's view, (ℓ, ℓ / Ω, 1 / f, 0), which the
+    // density pass has finished reading (merge.wgsl reads positions from pv, masses from mr).
+    var inv_fill = 1.0;
     if (WALLED) {
-        let fill = max(1.0 - boundary_sums(p.xy, m.z).x, FILL_FLOOR);
-        textureStore(nb_pos_out, nb_texel(i), vec4<f32>(p.xy, m.x, 1.0 / fill));
+        inv_fill = 1.0 / max(1.0 - boundary_sums(p.xy, m.z).x, FILL_FLOOR);
+    }
+    var lag = 0.0;
+    if (STILL) {
+        // The rest level follows the level over τ (CpuBackend::relax_rest_levels); one not yet
+        // set takes the level.
+        var level = pz[i].w;
+        if (level <= UNSET_LEVEL) {
+            level = w;
+        } else {
+            level += min(ctl.dt * REST_RATE, 1.0) * (w - level);
+        }
+        pz[i].w = level;
+        lag = w - level;
+    }
+    if (WALLED || STILL) {
+        textureStore(nb_pos_out, nb_texel(i), vec4<f32>(lag, lag / m.w, inv_fill, 0.0));
     }
 }
 
@@ -101,6 +118,10 @@ fn momentum_weight(mi: f32, mj: f32, deta: f32, dbed: f32) -> f32 {
 
 // The balanced bed next to boundary particles (WallTerm in src/cpu/forces.rs).
 override WALLED: bool = PRESSURE == 0u && BED == 1u && BOUNDARY;
+// The slope and lag above which the still-water form gives way (STILL_SLOPE and STILL_LAG in
+// src/cpu/forces.rs).
+const STILL_SLOPE: f32 = 1e-5;
+const STILL_LAG: f32 = 1e-3;
 
 // The pair loop goes cell by cell where its reach exceeds h_i by more than this factor: there
 // cells whose particles' h are all small may be skipped; elsewhere a cell's extra loads cost
@@ -141,16 +162,24 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     // a boundary particle: (Σ V W (η_l − η_i), Σ V W d_l, Σ V W), Σ V W (x_l − x_i),
     // Σ V (η_l − η_i) ∇W, Σ V |∇W| r, Σ V ∇W / f_l and Σ m ∇W.
     var inv_fill_i = 1.0;
-    if (WALLED) {
-        inv_fill_i = textureLoad(nb_pos, nb_texel(i), 0).w;
+    var lag_i = 0.0;
+    if (WALLED || STILL) {
+        let view = textureLoad(nb_pos, nb_texel(i), 0);
+        inv_fill_i = select(1.0, view.z, WALLED);
+        lag_i = view.x;
     }
     let walled = inv_fill_i > 1.0;
+    // Away from walls, the still-water form (still_water in src/cpu/forces.rs).
+    let still = STILL && !walled;
     var level = vec3<f32>(0.0);
     var offset = vec2<f32>(0.0);
     var gradient = vec2<f32>(0.0);
     var spread = 0.0;
     var volumes = vec2<f32>(0.0);
     var mass = vec2<f32>(0.0);
+    var exact = vec2<f32>(0.0);
+    var pressure = vec2<f32>(0.0);
+    var lag = 0.0;
     // Across a closed edge the pair term is computed for particle i reflected (row.q, row.s vi)
     // and reflected back (row.s ·).
     // A pair interacts within max(h_i, h_j): within this step's largest h (the density pass
@@ -168,6 +197,8 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
         var row_gradient = vec2<f32>(0.0);
         var row_volumes = vec2<f32>(0.0);
         var row_mass = vec2<f32>(0.0);
+        var row_exact = vec2<f32>(0.0);
+        var row_pressure = vec2<f32>(0.0);
         // The row's span at once, or cell by cell where the block's largest h is well over
         // h_i: then a cell is skipped where the disc of max(h_i, its own largest h) misses
         // it, for its candidates all lie at r ≥ max(h_i, h_j).
@@ -223,8 +254,11 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
                     // η_j and 1/f_j are forces_views', at j's own position. Away from walls
                     // 1/f_j = 1 and the term is the pairwise form's, bit for bit.
                     var inv_fill = 1.0;
-                    if (WALLED) {
-                        inv_fill = textureLoad(nb_pos, nb_texel(j), 0).w;
+                    var lag_j = vec2<f32>(0.0);
+                    if (WALLED || STILL) {
+                        let view = textureLoad(nb_pos, nb_texel(j), 0);
+                        inv_fill = select(1.0, view.z, WALLED);
+                        lag_j = view.xy;
                     }
                     let deta = vr.w - eta_i;
                     b -= g * (mj / rj) * inv_fill * deta * gi;
@@ -247,6 +281,19 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
                         spread += v * abs(dot(gi, x));
                         row_volumes += v * inv_fill * gi;
                         row_mass += mj * gi;
+                    }
+                    if (still) {
+                        let v = mj / rj;
+                        row_exact += v * inv_fill * lag_j.y * gj;
+                        row_pressure += v * inv_fill * deta * gi;
+                        if (r < hi) {
+                            let vw = v * kernel_w(r, hi);
+                            level.z += vw;
+                            lag += vw * lag_j.x * lag_j.x;
+                            row_gradient += v * deta * gi;
+                            spread += v * abs(dot(gi, x));
+                            row_mass += mj * gi;
+                        }
                     }
                 } else {
                     b -= g / (2.0 * rw) * mj * (gi / oi + gj / vr.w);
@@ -273,11 +320,13 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
             }
         }
         a += row.s * b;
-        if (WALLED) {
+        if (WALLED || STILL) {
             offset += row.s * row_offset;
             gradient += row.s * row_gradient;
             volumes += row.s * row_volumes;
             mass += row.s * row_mass;
+            exact += row.s * row_exact;
+            pressure += row.s * row_pressure;
         }
     }
     if (WALLED && walled && level.z > 0.0 && spread >= 0.5) {
@@ -296,6 +345,22 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
         }
         let own = (mass + ri * walls) * inv_fill_i / (rw * oi) + slope;
         a += g * delta * (volumes + own / d_w);
+    }
+    if (still && level.z > 0.0 && spread >= 0.5) {
+        let b = length(bed_i.yz);
+        if (b > 0.0) {
+            let s = length(gradient / max(0.5 * spread, 0.5));
+            let q = 10.0 * s / b;
+            let q2 = q * q;
+            let t = clamp((spread - 0.5) / 0.5, 0.0, 1.0);
+            let lag2 = lag_i * lag_i + lag / level.z;
+            let sg = s / STILL_SLOPE;
+            let weight = t * t * (3.0 - 2.0 * t)
+                / ((1.0 + q2 * q2) * (1.0 + sg * sg) * (1.0 + lag2 / (STILL_LAG * STILL_LAG)));
+            let own = mass / (rw * oi) + bed_i.yz;
+            let form = -g * exact - g * lag_i * own / (ri / rw);
+            a += weight * (form + g * pressure);
+        }
     }
     ax[i] = vec4<f32>(a, ax[i].zw);
     if (COUNT) {

@@ -134,7 +134,7 @@ fn kick_drift(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
         // Falling water reached the surface (measured by the last forces pass): it joins.
         air = false;
         z.z = SHEET;
-        z.w = 0.0;
+        z.w = UNSET_LEVEL;
         m.z = prm.h0;
         m.y = m.x / prm.spacing2;
         m.w = 1.0;

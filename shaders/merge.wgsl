@@ -18,20 +18,22 @@ struct Light {
     v: vec2<f32>,
 }
 
+// Positions and masses are read from pv and mr: forces_views has put the balanced bed's
+// fills and lags into the density's neighbour view (forces.wgsl).
 fn light(i: u32) -> Light {
-    let me = textureLoad(nb_pos, nb_texel(i), 0);
-    let c = sqrt(prm.gravity * me.z / (prm.water_density * ax[i].w));
-    return Light(me.xy, me.z, c, pv[i].zw);
+    let p = pv[i];
+    let m = mr[i].x;
+    let c = sqrt(prm.gravity * m / (prm.water_density * ax[i].w));
+    return Light(p.xy, m, c, p.zw);
 }
 
 // r_ij if particle j overruns the light particle (heavier by K, within half its support,
 // closing faster than the light one's wave speed), else -1.
 fn overrun_by(l: Light, i: u32, j: u32) -> f32 {
-    let c = textureLoad(nb_pos, nb_texel(j), 0);
-    if (j == i || c.z < prm.merge_ratio * l.m) {
+    if (j == i || mr[j].x < prm.merge_ratio * l.m) {
         return -1.0;
     }
-    let x = l.x - c.xy;
+    let x = l.x - pv[j].xy;
     let r = length(x);
     if (r >= 0.5 * mr[j].z || r <= 0.0 || dot(l.v - pv[j].zw, x) / r > -l.c) {
         return -1.0;
@@ -42,7 +44,7 @@ fn overrun_by(l: Light, i: u32, j: u32) -> f32 {
 // Whether some particle overruns sheet particle i. Mirror images are not particles to merge
 // with: only image 0's rows are searched, here and below.
 fn is_overrun(i: u32) -> bool {
-    if (textureLoad(nb_pos, nb_texel(i), 0).z > MERGE_LIGHT) {
+    if (mr[i].x > MERGE_LIGHT) {
         return false;
     }
     let l = light(i);
@@ -106,7 +108,7 @@ fn merge_absorb(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
         atomicAdd(&ctl.merged_total, 1u);
         return;
     }
-    let me = textureLoad(nb_pos, nb_texel(i), 0);
+    let me = pv[i];
     var dm = 0.0;
     var dx = vec2<f32>(0.0);
     var dp = vec2<f32>(0.0);
@@ -114,17 +116,18 @@ fn merge_absorb(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
         let row = search_row(me.xy, k);
         for (var j = row.span.x; j < row.span.y; j++) {
             if (order[j] == i) {
-                let c = textureLoad(nb_pos, nb_texel(j), 0);
-                dm += c.z;
-                dx += c.z * (c.xy - me.xy);
-                dp += c.z * pv[j].zw;
+                let mj = mr[j].x;
+                dm += mj;
+                dx += mj * (pv[j].xy - me.xy);
+                dp += mj * pv[j].zw;
             }
         }
     }
     if (dm > 0.0) {
-        let m = me.z + dm;
+        let mi = mr[i].x;
+        let m = mi + dm;
         let p = pv[i];
-        pv[i] = vec4<f32>(p.xy + dx / m, (me.z * p.zw + dp) / m);
+        pv[i] = vec4<f32>(p.xy + dx / m, (mi * p.zw + dp) / m);
         mr[i].x = m;
     }
 }

@@ -555,6 +555,7 @@ fn malformed_inputs_of_every_kind_are_refused() {
         case("gravity zero", add("[model]\ngravity = 0.0\n"), vec!["bad.toml:", "model.gravity"]),
         case("water density negative", add("[model]\nwater_density = -1.0\n"), vec!["bad.toml:", "model.water_density"]),
         case("viscosity negative", add("[model]\nalpha = -0.5\n"), vec!["bad.toml:", "model.alpha"]),
+        case("rest time negative", add("[model]\nrest_time = -1.0\n"), vec!["bad.toml:", "model.rest_time"]),
         case("unknown kernel", add("[model]\nkernel = \"gauss\"\n"), vec!["bad.toml:", "kernel"]),
         case("manning negative", add("[friction]\nmanning = -0.01\n"), vec!["bad.toml:", "friction.manning"]),
         case("wet depth zero", add("[output]\nwet_depth = 0.0\n"), vec!["bad.toml:", "output.wet_depth"]),

@@ -167,3 +167,71 @@ fn rest_mode_against_run(extra: &str) -> f64 {
     }
     mode.lambda
 }
+
+/// The still-water form (docs/architecture.md §4.6) holds the 4 m house lake at round-off,
+/// where the pair sum alone (`rest_time = 0`, the form before) lets a static mode grow from it.
+#[test]
+fn the_still_water_form_holds_the_house_lake_that_the_pair_sum_lets_leave_rest() {
+    let Some(_) = common::data_dir() else { return };
+    let run = |extra: &str| {
+        let text = format!("{MEREWETHER_HOUSES}{extra}");
+        let s = Scene::from_text(&text, "mw.toml", "mw", std::path::Path::new("."), &[]).unwrap();
+        let mut b = CpuBackend::new(&s).unwrap();
+        let mut speeds = vec![];
+        for t in [300.0, 600.0] {
+            b.advance_to(t).unwrap();
+            speeds.push(b.stats().unwrap().max_speed);
+        }
+        speeds
+    };
+    let held = run("");
+    assert!(held[1] < 1e-10, "the form let the lake move: {held:?} m/s");
+    let pair = run("[model]\nrest_time = 0.0\n");
+    assert!(
+        pair[1] > 10.0 * pair[0] && pair[1] > 100.0 * held[1],
+        "the pair sum's mode did not grow: {pair:?} m/s (form: {held:?})"
+    );
+}
+
+/// In a flow the still-water form gives way to the pair sum: Thacker's planar surface sloshing in
+/// its bowl, on the balanced bed, moves with it as without it, to less than a change of g by 1e-7
+/// moves it. (Its wet/dry edge is chaotic at that level: g × (1 + 1e-7) moves some particles
+/// there by millimetres within 1 s, so the runs are compared by how many particles move at all.)
+#[test]
+fn the_still_water_form_leaves_a_sloshing_surface_to_the_pair_sum() {
+    let text = std::fs::read_to_string("scenes/thacker_planar.toml").unwrap();
+    let run = |sets: &[&str]| {
+        let mut all = vec![freshet::scene::Override::parse("model.bed=\"balanced\"").unwrap()];
+        all.extend(
+            sets.iter()
+                .map(|s| freshet::scene::Override::parse(s).unwrap()),
+        );
+        let s =
+            Scene::from_text(&text, "thacker.toml", "t", std::path::Path::new("."), &all).unwrap();
+        let mut b = CpuBackend::new(&s).unwrap();
+        b.advance_to(1.0).unwrap();
+        b.snapshot().unwrap().pos
+    };
+    let without = run(&["model.rest_time=0.0"]);
+    let moved = |other: &[glam::DVec2]| {
+        assert_eq!(other.len(), without.len());
+        let d: Vec<f64> = other
+            .iter()
+            .zip(&without)
+            .map(|(a, b)| (*a - *b).length())
+            .collect();
+        let mean = d.iter().sum::<f64>() / d.len() as f64;
+        (d.iter().filter(|&&x| x > 1e-7).count(), mean)
+    };
+    let (form_n, form_mean) = moved(&run(&[]));
+    let (g_n, g_mean) = moved(&run(&["model.rest_time=0.0", "model.gravity=9.810001"]));
+    eprintln!(
+        "moved > 1e-7 m: {form_n} by the form, {g_n} by g (1 + 1e-7); mean {form_mean:.2e} / {g_mean:.2e} m of {} particles",
+        without.len()
+    );
+    assert!(g_n > 0, "the comparison cannot see a change of g");
+    assert!(
+        form_n < g_n && form_mean < g_mean,
+        "the form moved {form_n} particles (mean {form_mean:.2e} m), more than g (1 + 1e-7): {g_n} ({g_mean:.2e} m)"
+    );
+}

@@ -46,9 +46,12 @@ pub fn acceleration(
     let eta_i = bed_h + ri / rw;
     let gas_p = |rho: f64| prm.gas_k as f64 * (rho - prm.gas_rho0 as f64);
     let mut a = DVec2::ZERO;
-    // Only a particle whose kernel reaches a boundary particle takes the wall term.
+    // Only a particle whose kernel reaches a boundary particle takes the wall term; the others
+    // take the still-water form where rest levels are kept.
     let fill_i = sheet.fill[me.sheet_index];
-    let walled = (pressure, bed) == (Pressure::Swe, Bed::Balanced) && fill_i < 1.0;
+    let balanced = (pressure, bed) == (Pressure::Swe, Bed::Balanced);
+    let walled = balanced && fill_i < 1.0;
+    let still = balanced && !walled && !sheet.rest_level.is_empty();
     let mut wall = WallTerm::default();
     sheet.grid.for_each_near(pi, |kk| {
         if kk == me.sheet_index {
@@ -94,7 +97,15 @@ pub fn acceleration(
                     let conserving = -g / (2.0 * rw) * mj * (gi + gj);
                     a += lam * (conserving - depth_part);
                 }
-                if walled && r < hi {
+                if still {
+                    let lag_j = eta_j - sheet.rest_level[kk];
+                    wall.exact += (mj / rj) / fill_j * lag_j / oj * gj;
+                    wall.pressure += (mj / rj) / fill_j * (eta_j - eta_i) * gi;
+                    if r < hi {
+                        wall.lag += (mj / rj) * k.w(r, hi) * lag_j * lag_j;
+                    }
+                }
+                if (walled || still) && r < hi {
                     wall.add_pair(
                         x,
                         mj / rj,
@@ -172,6 +183,8 @@ pub fn acceleration(
     }
     if walled {
         a += wall.acceleration(me, prm, fill_i, bed_grad);
+    } else if still {
+        a += wall.still_water(me, prm, bed_grad, eta_i - sheet.rest_level[me.sheet_index]);
     }
     a
 }
@@ -202,7 +215,24 @@ struct WallTerm {
     /// Σ_l m_l ∇W_il and Σ_k V_k ∇W_ik: ∂ρ_i/∂x_i's water and wall parts.
     mass: DVec2,
     walls: DVec2,
+    /// The still-water form's (away from walls), with ℓ_l = η_l − η̂_l each level's lag behind its
+    /// rest level: the exact gradient's Σ_l V_l ℓ_l ∇W(h_l) / (f_l Ω_l), the pair sum's pressure
+    /// Σ_l V_l (η_l − η_i) ∇W_il / f_l, and Σ_l V_l W_il ℓ_l².
+    exact: DVec2,
+    pressure: DVec2,
+    lag: f64,
 }
+
+/// Surface slope (dimensionless) above which the still-water form gives way to the pair sum.
+/// Where the form acts, a slope the rest levels have followed is held rather than restored, so
+/// the form must leave real slopes to the pair sum: 1e-5 (1 cm per km) is thirty times a lake's
+/// f32 level noise over a kernel, and a river of slope 1e-4 keeps 99 % of its gradient.
+pub const STILL_SLOPE: f64 = 1e-5;
+/// Lag (m) of the levels behind their rest levels above which the still-water form gives way to
+/// the pair sum: water that rose or fell by more than this over τ is not still (f32's level
+/// noise at 1000 m is 6e-5 m), and at a shoreline the form's own term would take such a lag as a
+/// level difference.
+pub const STILL_LAG: f64 = 1e-3;
 
 impl WallTerm {
     /// Neighbour l at x_i − x_l = `x` (closer than h_i), of volume V_l = m_l/ρ_l, mass, depth
@@ -246,6 +276,40 @@ impl WallTerm {
         };
         let own = (self.mass + me.rho * walls) / (rw * me.omega * fill_i) + bed_grad;
         g * delta * (self.volumes + own / d_w)
+    }
+}
+
+impl WallTerm {
+    /// The still-water form (docs/architecture.md §4.6): where the surface is still against the
+    /// bed, the pair sum's pressure −g Σ V (η_l − η_i) ∇W_il / f_l is replaced by the exact
+    /// gradient of the water's energy about the rest levels, E = ½ g ρw Σ_k V_k (η_k − η̂_k)²:
+    /// a = pair sum + w (−∇E/m_i + g Σ V (η_l − η_i) ∇W_il / f_l), `lag_i` = η_i − η̂_i. E is a
+    /// sum of squares and the rest levels change over τ, so at rest the linearisation is E's
+    /// Hessian, positive: a lake at rest stays there on any bed. The weight w is s(spread) /
+    /// ((1 + q⁴)(1 + (G/G_c)²)(1 + Λ²/ε²)), q = 10 |G| / |∇H|, G the SPH surface slope, Λ² the
+    /// lags' mean square about i: 1 in a still lake, 0 on a flat bed, in flows, in thin films on
+    /// slopes and in water that rises or falls.
+    fn still_water(&self, me: &Me, prm: &SimParams, bed_grad: DVec2, lag_i: f64) -> DVec2 {
+        if self.weight <= 0.0 || self.spread < 0.5 {
+            return DVec2::ZERO;
+        }
+        let b = bed_grad.length();
+        if b == 0.0 {
+            return DVec2::ZERO;
+        }
+        let g = prm.gravity as f64;
+        let rw = prm.water_density as f64;
+        let slope = (self.gradient / (0.5 * self.spread).max(0.5)).length();
+        let q2 = (10.0 * slope / b).powi(2);
+        let t = ((self.spread - 0.5) / 0.5).clamp(0.0, 1.0);
+        let lag2 = lag_i * lag_i + self.lag / self.weight;
+        let weight = t * t * (3.0 - 2.0 * t)
+            / ((1.0 + q2 * q2)
+                * (1.0 + (slope / STILL_SLOPE).powi(2))
+                * (1.0 + lag2 / (STILL_LAG * STILL_LAG)));
+        let own = self.mass / (rw * me.omega) + bed_grad;
+        let exact = -g * self.exact - g * lag_i * own / (me.rho / rw);
+        weight * (exact + g * self.pressure)
     }
 }
 

@@ -136,6 +136,7 @@ mod tests {
             p.vz.push(0.0);
             p.restraint.push(0.0);
             p.area.push(1.0);
+            p.rest_level.push(f64::NAN);
         }
         let n = of.len();
         let s = Sheet {
@@ -147,6 +148,7 @@ mod tests {
             omega: p.omega.clone(),
             fill: vec![1.0; n],
             bed: vec![],
+            rest_level: vec![],
             src: (0..n as u32).collect(),
             flip: vec![DVec2::ONE; n],
             n_real: n,

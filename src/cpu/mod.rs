@@ -17,7 +17,9 @@ mod probe;
 mod state;
 
 use crate::backend::{Backend, FrameStats, Instability, Snapshot};
-use crate::model::params::{grid_cell, sheet_hmax, SimParams, EAST, NORTH, SOUTH, WEST};
+use crate::model::params::{
+    grid_cell, sheet_hmax, Bed, Pressure, SimParams, EAST, NORTH, SOUTH, WEST,
+};
 use crate::scene::obstacles::boundary_particles;
 use crate::scene::region::Region;
 use crate::scene::terrain::Heightfield;
@@ -43,6 +45,9 @@ pub struct Sheet {
     /// Bed height under the real particle each entry copies (a ghost's is its source's); empty
     /// unless the bed is balanced.
     pub bed: Vec<f64>,
+    /// Rest level of the real particle each entry copies; empty unless the still-water form is
+    /// on (`model.rest_time` > 0 with the balanced bed).
+    pub rest_level: Vec<f64>,
     /// Index of the real particle each entry copies; `flip` mirrors its velocity.
     pub src: Vec<u32>,
     pub flip: Vec<DVec2>,
@@ -80,6 +85,8 @@ pub struct CpuBackend {
     balance: Option<balance::BalanceReport>,
     /// How overrun particles are absorbed; None where no particle can be.
     merge: Option<merge::MergeRule>,
+    /// τ of the still-water form (s); 0 where it is off.
+    rest_time: f64,
 }
 
 impl CpuBackend {
@@ -141,6 +148,11 @@ impl CpuBackend {
             note: None,
             balance: None,
             merge: None,
+            rest_time: if prm.pressure() == Pressure::Swe && prm.bed() == Bed::Balanced {
+                scene.spec.model.rest_time
+            } else {
+                0.0
+            },
         };
         b.place_initial_water(scene);
         b.rebuild_sheet();
@@ -148,6 +160,7 @@ impl CpuBackend {
         b.balance = b.balance_masses(scene)?;
         b.merge = b.scene_merge_rule();
         b.clock.vol_initial = b.volume();
+        b.relax_rest_levels(0.0);
         b.forces_pass();
         b.note_peak_speed();
         Ok(b)
@@ -184,6 +197,7 @@ impl CpuBackend {
         self.parts.vz.push(0.0);
         self.parts.restraint.push(0.0);
         self.parts.area.push(area);
+        self.parts.rest_level.push(f64::NAN);
     }
 
     fn volume(&self) -> f64 {
@@ -262,6 +276,35 @@ impl CpuBackend {
         s.grid = NeighbourGrid::build(&s.pos, cell, lo, hi);
         self.sheet = s;
         self.copy_to_ghosts();
+        self.copy_rest_levels();
+    }
+
+    /// Moves each sheet particle's rest level toward its level η_i by dt/τ (a particle without
+    /// one takes η_i): once a step, before the forces (docs/architecture.md §4.6).
+    fn relax_rest_levels(&mut self, dt: f64) {
+        if self.rest_time == 0.0 {
+            return;
+        }
+        let rw = self.prm.water_density as f64;
+        let a = (dt / self.rest_time).min(1.0);
+        for k in 0..self.sheet.n_real {
+            let i = self.sheet.src[k] as usize;
+            let eta = self.sheet.bed[k] + self.parts.rho[i] / rw;
+            let level = &mut self.parts.rest_level[i];
+            *level = if level.is_nan() {
+                eta
+            } else {
+                *level + a * (eta - *level)
+            };
+        }
+        self.copy_rest_levels();
+    }
+
+    fn copy_rest_levels(&mut self) {
+        if self.rest_time > 0.0 {
+            let levels = &self.parts.rest_level;
+            self.sheet.rest_level = self.sheet.src.iter().map(|&j| levels[j as usize]).collect();
+        }
     }
 
     /// Copies velocity, density, h and Ω from the real particles into the sheet (ghosts too).
@@ -557,6 +600,7 @@ impl CpuBackend {
         // New density and forces at the new positions; the kick's velocity is v(n+½).
         self.rebuild_sheet();
         self.density_pass();
+        self.relax_rest_levels(dt);
         self.forces_pass();
         for i in 0..self.parts.pos.len() {
             if self.on_sheet(i) {
@@ -600,6 +644,7 @@ fn empty_sheet(prm: &SimParams) -> Sheet {
         omega: vec![],
         fill: vec![],
         bed: vec![],
+        rest_level: vec![],
         src: vec![],
         flip: vec![],
         n_real: 0,

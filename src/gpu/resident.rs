@@ -820,6 +820,8 @@ pub fn feature_constants(f: &Features) -> Vec<(&'static str, f64)> {
         ("MERGE", b(f.merge_light.is_some())),
         ("MERGE_LIGHT", f.merge_light.unwrap_or(0.0) as f64),
         ("MOMENTUM", b(f.momentum)),
+        ("STILL", b(f.rest_rate > 0.0)),
+        ("REST_RATE", f.rest_rate as f64),
     ]
 }
 
@@ -844,6 +846,8 @@ pub struct Features {
     /// Some pair's masses may differ by more than `momentum_ratio`
     /// (`cpu::forces::momentum_weight`).
     pub momentum: bool,
+    /// 1/τ of the still-water form (`model.rest_time`); 0 where it is off.
+    pub rest_rate: f32,
 }
 
 /// One entry point of a pass, with its workgroup width.

@@ -427,6 +427,7 @@ fn check_numbers(spec: &SceneSpec, ctx: &Ctx) -> Result<()> {
             format!("{} must be 0 (off) or at least 1", m.momentum_ratio),
         ));
     }
+    nonneg(ctx, m.rest_time, "model.rest_time")?;
     nonneg(ctx, m.mu, "model.mu")?;
     positive(ctx, m.gravity, "model.gravity")?;
     positive(ctx, m.water_density, "model.water_density")?;

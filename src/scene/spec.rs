@@ -222,6 +222,13 @@ pub struct ModelSpec {
     /// (docs/architecture.md §4.6); 0 turns it off.
     #[serde(default = "d_momentum_ratio")]
     pub momentum_ratio: f64,
+    /// τ (s) of the still-water form of the balanced bed (docs/architecture.md §4.6): each
+    /// particle's rest level follows its level over this time, and where the water is still
+    /// against the bed the surface gradient is the exact gradient of the water's energy about
+    /// those levels, which keeps a lake at rest stable. A lake whose level changes at w m/s is
+    /// measured from a level w τ behind. 0 turns it off (the pair sum alone, as before).
+    #[serde(default = "d_rest_time")]
+    pub rest_time: f64,
     /// Dynamic viscosity μ of `viscosity = "paper"` (Table 1: 0.1).
     #[serde(default = "d_mu")]
     pub mu: f64,
@@ -257,6 +264,9 @@ fn d_merge_ratio() -> f64 {
 }
 fn d_momentum_ratio() -> f64 {
     10.0
+}
+fn d_rest_time() -> f64 {
+    120.0
 }
 fn d_mu() -> f64 {
     0.1

@@ -5,7 +5,11 @@
 use super::{Clock, Particles, SolverState};
 use glam::DVec2;
 
-pub const MAGIC: &[u8; 12] = b"FRESHETSTA06";
+pub const MAGIC: &[u8; 12] = b"FRESHETSTA07";
+/// The format before the rest levels (December 2026): still read, each level unset (taken again
+/// from the particle's level at its next step), so a run checkpointed by the build before
+/// resumes on this one.
+const MAGIC_06: &[u8; 12] = b"FRESHETSTA06";
 /// The format before the merged-particle count and the peak speed (December 2026): still read,
 /// with none merged and the peak from the resumed steps on, so that a long run checkpointed by
 /// the build before resumes on this one.
@@ -49,6 +53,7 @@ pub fn encode(s: &SolverState) -> Vec<u8> {
         &p.vz,
         &p.restraint,
         &p.area,
+        &p.rest_level,
     ] {
         w.f64s(v);
     }
@@ -81,7 +86,7 @@ pub fn decode(bytes: &[u8], inflows: usize) -> Result<SolverState, String> {
     let queued = (0..inflows)
         .map(|_| r.vec2s())
         .collect::<Result<Vec<_>, _>>()?;
-    let particles = Particles {
+    let mut particles = Particles {
         id: r.u32s()?,
         pos: r.vec2s()?,
         prev: r.vec2s()?,
@@ -95,6 +100,12 @@ pub fn decode(bytes: &[u8], inflows: usize) -> Result<SolverState, String> {
         vz: r.f64s()?,
         restraint: r.f64s()?,
         area: r.f64s()?,
+        rest_level: Vec::new(),
+    };
+    particles.rest_level = if r.version >= 7 {
+        r.f64s()?
+    } else {
+        vec![f64::NAN; particles.id.len()]
     };
     r.done()?;
     if !particles.consistent() {
@@ -162,7 +173,7 @@ impl Writer {
 struct Reader<'a> {
     buf: &'a [u8],
     at: usize,
-    /// 5 or 6 (the magic's last digits).
+    /// 5, 6 or 7 (the magic's last digits).
     version: u32,
 }
 
@@ -170,6 +181,8 @@ impl<'a> Reader<'a> {
     fn new(buf: &'a [u8]) -> Result<Reader<'a>, String> {
         let head = buf.get(..MAGIC.len());
         let version = if head == Some(MAGIC) {
+            7
+        } else if head == Some(MAGIC_06) {
             6
         } else if head == Some(MAGIC_05) {
             5
@@ -265,6 +278,7 @@ mod tests {
             p.vz.push(0.0);
             p.restraint.push(0.0);
             p.area.push(0.01);
+            p.rest_level.push(if i == 1 { f64::NAN } else { 400.25 });
         }
         SolverState {
             clock: Clock {
@@ -309,14 +323,23 @@ mod tests {
         // Version 05: the same bytes without the peak speed (after t … cell) and the merged
         // count (after step, next_id, emitted, removed).
         let (peak, merged) = (MAGIC.len() + 7 * 8, MAGIC.len() + 8 * 8 + 4 * 8);
+        // Both before the rest levels (the last array: a count and 8 bytes a particle).
+        let levels = 8 + 8 * s.particles.len();
         let mut old = MAGIC_05.to_vec();
         old.extend_from_slice(&b[MAGIC.len()..peak]);
         old.extend_from_slice(&b[peak + 8..merged]);
-        old.extend_from_slice(&b[merged + 8..]);
+        old.extend_from_slice(&b[merged + 8..b.len() - levels]);
         let back = decode(&old, 1).unwrap();
         assert_eq!((back.clock.merged, back.clock.peak_speed), (0, 0.0));
         s.clock.merged = 0;
         s.clock.peak_speed = 0.0;
+        s.particles.rest_level = vec![f64::NAN; s.particles.len()];
         assert_eq!(encode(&back), encode(&s));
+        // Version 06: only the rest levels missing, read as unset.
+        let mut v06 = MAGIC_06.to_vec();
+        v06.extend_from_slice(&b[MAGIC.len()..b.len() - levels]);
+        let back = decode(&v06, 1).unwrap();
+        assert!(back.particles.rest_level.iter().all(|l| l.is_nan()));
+        assert_eq!(back.clock.merged, 9);
     }
 }

@@ -31,6 +31,10 @@ pub struct Particles {
     /// which sets its smoothing length h = h0 (ρ0_i/ρ_i)^½ (paper eq 10). Δx² as placed or
     /// emitted; m_i/ρ_i after a lake is balanced (`cpu::balance`), so h stays h0 at rest.
     pub area: Vec<f64>,
+    /// Rest level η̂_i (m) of a sheet particle: its level η_i relaxed over `model.rest_time`
+    /// (docs/architecture.md §4.6, the still-water form); NaN until the particle's first forces
+    /// evaluation on the sheet, and for falling water.
+    pub rest_level: Vec<f64>,
 }
 
 impl Particles {
@@ -50,7 +54,7 @@ impl Particles {
         macro_rules! compact {
             ($($v:ident),*) => {$( retain_marked(&mut self.$v, keep); )*};
         }
-        compact!(id, pos, prev, vel, acc, mass, rho, h, omega, z, vz, restraint, area);
+        compact!(id, pos, prev, vel, acc, mass, rho, h, omega, z, vz, restraint, area, rest_level);
     }
 
     /// The lengths of every array agree.
@@ -69,6 +73,7 @@ impl Particles {
             self.vz.len(),
             self.restraint.len(),
             self.area.len(),
+            self.rest_level.len(),
         ]
         .iter()
         .all(|&l| l == n)

@@ -20,7 +20,7 @@ use crate::gpu::resident::{
 };
 use crate::gpu::sort::SortPass;
 use crate::gpu::stats::StatsPass;
-use crate::model::params::SimParams;
+use crate::model::params::{Bed, Pressure, SimParams};
 use crate::scene::region::Region;
 use crate::scene::Scene;
 use crate::state::{Emitter, Particles};
@@ -205,6 +205,7 @@ fn features(
     parts: &Particles,
     merge_light: Option<f64>,
     mass_span: f64,
+    rest_time: f64,
 ) -> Features {
     Features {
         kernel: prm.kernel,
@@ -224,6 +225,14 @@ fn features(
         // Absorption makes particles heavier, so a scene that absorbs may come to span R.
         momentum: prm.momentum_ratio > 0.0
             && (mass_span > prm.momentum_ratio as f64 || merge_light.is_some()),
+        rest_rate: if prm.pressure() == Pressure::Swe
+            && prm.bed() == Bed::Balanced
+            && rest_time > 0.0
+        {
+            (1.0 / rest_time) as f32
+        } else {
+            0.0
+        },
     }
 }
 
@@ -275,7 +284,10 @@ impl GpuBackend {
         let (fixed_dt, substep) = host.dt_rule();
         let merge = host.merge_rule();
         let state = host.into_state();
-        let parts = state.particles;
+        let mut parts = state.particles;
+        // Each rest level is taken from the GPU's own f32 level at its first forces pass, so a
+        // lake starts exactly at its rest levels on this backend too.
+        parts.rest_level.fill(f64::NAN);
         // Room for the water the inflows will add by the scene's end.
         let capacity = (parts.len() as f64 + 1.1 * scene.inflow_particles()).ceil() as u64 + 256;
         let capacity = capacity.min(u32::MAX as u64 / 2) as u32;
@@ -353,6 +365,7 @@ impl GpuBackend {
             &parts,
             merge.map(|m| m.light),
             mass_span,
+            scene.spec.model.rest_time,
         ));
         let passes = Passes {
             sort: SortPass::new(&ctx, &layouts, &c)?,

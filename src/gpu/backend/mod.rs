@@ -46,6 +46,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Mutex;
 
 const SHEET: f32 = -3.0e38;
+/// pz.w of a sheet particle whose rest level is not yet set (common.wgsl UNSET_LEVEL).
+const UNSET_LEVEL: f32 = -3.0e38;
 /// Most particle-steps in one batch (1M particles: 8 steps per batch).
 const BATCH_WORK: f64 = 8.0 * 1024.0 * 1024.0;
 /// Grid cells per search radius (`REACH` in common.wgsl).

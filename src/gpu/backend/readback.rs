@@ -117,7 +117,15 @@ impl GpuBackend {
             p.omega.push(mr[i][3] as f64);
             let z = pz[i][2];
             p.z.push(if z.abs() < 1e38 { z as f64 } else { f64::NAN });
-            p.vz.push(pz[i][3] as f64);
+            // pz.w is the vertical speed in the air and the rest level on the sheet.
+            let w = pz[i][3];
+            let on_sheet = z.abs() >= 1e38;
+            p.vz.push(if on_sheet { 0.0 } else { w as f64 });
+            p.rest_level.push(if on_sheet && w > UNSET_LEVEL {
+                w as f64
+            } else {
+                f64::NAN
+            });
             p.restraint.push(ax[i][2] as f64);
             p.area.push(ax[i][3] as f64);
         }

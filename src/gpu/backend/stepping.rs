@@ -52,7 +52,16 @@ impl GpuBackend {
             } else {
                 parts.z[i] as f32
             };
-            pz.push([pr.x as f32, pr.y as f32, z, parts.vz[i] as f32]);
+            // pz.w: the vertical speed in the air, the rest level on the sheet (UNSET_LEVEL
+            // until its first forces pass there).
+            let w = if !parts.z[i].is_nan() {
+                parts.vz[i] as f32
+            } else if parts.rest_level[i].is_nan() {
+                UNSET_LEVEL
+            } else {
+                parts.rest_level[i] as f32
+            };
+            pz.push([pr.x as f32, pr.y as f32, z, w]);
             ax.push(f32x4(a.x, a.y, parts.restraint[i], parts.area[i]));
         }
         let off = 16 * at as u64;
