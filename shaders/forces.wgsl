@@ -1,6 +1,6 @@
 // Accelerations (docs/architecture.md §4), the twin of src/cpu/forces.rs: pressure (swe with the grad-h
-// factor Ω, the balanced surface gradient with its wall term, the pairwise one, or the paper's gas
-// law), the bed slope, dissipation
+// factor Ω, the balanced surface gradient with its wall term and still-water form, the pairwise
+// one, or the paper's gas law), the bed slope, dissipation
 // (paper, artificial, Lax–Friedrichs) and boundary particles. Neighbours across a closed edge
 // are mirror images: the pair term is evaluated for the reflected particle i and reflected back.
 // For falling water this pass instead measures the sheet depth under it (for joining).
@@ -118,10 +118,11 @@ fn momentum_weight(mi: f32, mj: f32, deta: f32, dbed: f32) -> f32 {
 
 // The balanced bed next to boundary particles (WallTerm in src/cpu/forces.rs).
 override WALLED: bool = PRESSURE == 0u && BED == 1u && BOUNDARY;
-// The slope and lag above which the still-water form gives way (STILL_SLOPE and STILL_LAG in
-// src/cpu/forces.rs).
+// The slope and lag above which the still-water form gives way, and the neighbour count below
+// which it does (STILL_SLOPE, STILL_LAG and STILL_FEW in src/cpu/forces.rs).
 const STILL_SLOPE: f32 = 1e-5;
 const STILL_LAG: f32 = 1e-3;
+const STILL_FEW: f32 = 3.0;
 
 // The pair loop goes cell by cell where its reach exceeds h_i by more than this factor: there
 // cells whose particles' h are all small may be skipped; elsewhere a cell's extra loads cost
@@ -160,7 +161,9 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     var a = vec2<f32>(0.0, 0.0);
     // The wall term's sums (WallTerm in src/cpu/forces.rs), for a particle whose kernel reaches
     // a boundary particle: (Σ V W (η_l − η_i), Σ V W d_l, Σ V W), Σ V W (x_l − x_i),
-    // Σ V (η_l − η_i) ∇W, Σ V |∇W| r, Σ V ∇W / f_l and Σ m ∇W.
+    // Σ V (η_l − η_i) ∇W, Σ V |∇W| r, Σ V ∇W / f_l and Σ m ∇W; the still-water form's, for the
+    // others: Σ V W, Σ V W ℓ_l², Σ V (η_l − η_i) ∇W, Σ V |∇W| r, Σ m ∇W, Σ V ℓ_l ∇W(h_l) / (f_l Ω_l)
+    // and Σ V (η_l − η_i) ∇W / f_l.
     var inv_fill_i = 1.0;
     var lag_i = 0.0;
     if (WALLED || STILL) {
@@ -180,6 +183,7 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     var exact = vec2<f32>(0.0);
     var pressure = vec2<f32>(0.0);
     var lag = 0.0;
+    var count = 0.0;
     // Across a closed edge the pair term is computed for particle i reflected (row.q, row.s vi)
     // and reflected back (row.s ·).
     // A pair interacts within max(h_i, h_j): within this step's largest h (the density pass
@@ -290,6 +294,7 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
                             let vw = v * kernel_w(r, hi);
                             level.z += vw;
                             lag += vw * lag_j.x * lag_j.x;
+                            count += 1.0;
                             row_gradient += v * deta * gi;
                             spread += v * abs(dot(gi, x));
                             row_mass += mj * gi;
@@ -353,9 +358,10 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
             let q = 10.0 * s / b;
             let q2 = q * q;
             let t = clamp((spread - 0.5) / 0.5, 0.0, 1.0);
+            let n = clamp((count - STILL_FEW) / STILL_FEW, 0.0, 1.0);
             let lag2 = lag_i * lag_i + lag / level.z;
             let sg = s / STILL_SLOPE;
-            let weight = t * t * (3.0 - 2.0 * t)
+            let weight = t * t * (3.0 - 2.0 * t) * n * n * (3.0 - 2.0 * n)
                 / ((1.0 + q2 * q2) * (1.0 + sg * sg) * (1.0 + lag2 / (STILL_LAG * STILL_LAG)));
             let own = mass / (rw * oi) + bed_i.yz;
             let form = -g * exact - g * lag_i * own / (ri / rw);

@@ -1,5 +1,6 @@
-//! Accelerations (docs/architecture.md §4): pressure, bed slope, dissipation and boundary particles. CPU twin
-//! of the GPU forces pass. Friction and the restraint act in the integrator (they are
+//! Accelerations (docs/architecture.md §4): pressure, bed slope (with the balanced bed's wall
+//! term and still-water form), dissipation and boundary particles. CPU twin of the GPU forces
+//! pass. Friction and the restraint act in the integrator (they are
 //! semi-implicit velocity corrections).
 
 use super::{Boundary, Sheet};
@@ -103,6 +104,7 @@ pub fn acceleration(
                     wall.pressure += (mj / rj) / fill_j * (eta_j - eta_i) * gi;
                     if r < hi {
                         wall.lag += (mj / rj) * k.w(r, hi) * lag_j * lag_j;
+                        wall.count += 1.0;
                     }
                 }
                 if (walled || still) && r < hi {
@@ -189,13 +191,14 @@ pub fn acceleration(
     a
 }
 
-/// i's own term of the balanced surface gradient next to walls (docs/architecture.md §4.5).
+/// The balanced bed's sums beyond the pair sum: i's own term next to walls (docs/architecture.md
+/// §4.5, `acceleration`) and the still-water form elsewhere (§4.6, `still_water`).
 ///
-/// The pair sum −g Σ_l V_l (η_l − η_i) ∇W_il / f_l (f_l = 1 − B_l) equals the adjoint of the
-/// density map, −g Σ_l V_l (η_l − η̂_i) ∇W_il / f_l − g (η_i − η̂_i)/d_w ∂η_i/∂x_i, except for
-/// i's own term: this adds g δ (Σ_l V_l ∇W_il / f_l + ∂η_i/∂x_i / d_w), δ = η̂_i − η_i. With it
+/// Next to walls: the pair sum −g Σ_l V_l (η_l − η_i) ∇W_il / f_l (f_l = 1 − B_l) equals the
+/// adjoint of the density map, −g Σ_l V_l (η_l − η̄_i) ∇W_il / f_l − g (η_i − η̄_i)/d_w
+/// ∂η_i/∂x_i, except for i's own term: this adds g δ (Σ_l V_l ∇W_il / f_l + ∂η_i/∂x_i / d_w), δ = η̄_i − η_i. With it
 /// the linearisation at rest is symmetric next to boundary particles, where the pairwise form's
-/// is not. η̂_i is the Shepard mean of the neighbours' levels taken back to x_i along the SPH
+/// is not. η̄_i is the Shepard mean of the neighbours' levels taken back to x_i along the SPH
 /// surface gradient (the plain mean is biased wherever the surface slopes), and every level is
 /// taken relative to η_i, so all of it is exactly zero on a flat surface.
 #[derive(Default)]
@@ -221,6 +224,8 @@ struct WallTerm {
     exact: DVec2,
     pressure: DVec2,
     lag: f64,
+    /// Neighbours within h_i.
+    count: f64,
 }
 
 /// Surface slope (dimensionless) above which the still-water form gives way to the pair sum.
@@ -233,6 +238,9 @@ pub const STILL_SLOPE: f64 = 1e-5;
 /// noise at 1000 m is 6e-5 m), and at a shoreline the form's own term would take such a lag as a
 /// level difference.
 pub const STILL_LAG: f64 = 1e-3;
+/// Neighbours within h_i at and below which the form is off, rising to full weight at twice as
+/// many: a pond of a few particles is not resolved water.
+pub const STILL_FEW: f64 = 3.0;
 
 impl WallTerm {
     /// Neighbour l at x_i − x_l = `x` (closer than h_i), of volume V_l = m_l/ρ_l, mass, depth
@@ -277,9 +285,7 @@ impl WallTerm {
         let own = (self.mass + me.rho * walls) / (rw * me.omega * fill_i) + bed_grad;
         g * delta * (self.volumes + own / d_w)
     }
-}
 
-impl WallTerm {
     /// The still-water form (docs/architecture.md §4.6): where the surface is still against the
     /// bed, the pair sum's pressure −g Σ V (η_l − η_i) ∇W_il / f_l is replaced by the exact
     /// gradient of the water's energy about the rest levels, E = ½ g ρw Σ_k V_k (η_k − η̂_k)²:
@@ -302,8 +308,9 @@ impl WallTerm {
         let slope = (self.gradient / (0.5 * self.spread).max(0.5)).length();
         let q2 = (10.0 * slope / b).powi(2);
         let t = ((self.spread - 0.5) / 0.5).clamp(0.0, 1.0);
+        let n = ((self.count - STILL_FEW) / STILL_FEW).clamp(0.0, 1.0);
         let lag2 = lag_i * lag_i + self.lag / self.weight;
-        let weight = t * t * (3.0 - 2.0 * t)
+        let weight = t * t * (3.0 - 2.0 * t) * n * n * (3.0 - 2.0 * n)
             / ((1.0 + q2 * q2)
                 * (1.0 + (slope / STILL_SLOPE).powi(2))
                 * (1.0 + lag2 / (STILL_LAG * STILL_LAG)));

@@ -17,9 +17,7 @@ mod probe;
 mod state;
 
 use crate::backend::{Backend, FrameStats, Instability, Snapshot};
-use crate::model::params::{
-    grid_cell, sheet_hmax, Bed, Pressure, SimParams, EAST, NORTH, SOUTH, WEST,
-};
+use crate::model::params::{grid_cell, sheet_hmax, SimParams, EAST, NORTH, SOUTH, WEST};
 use crate::scene::obstacles::boundary_particles;
 use crate::scene::region::Region;
 use crate::scene::terrain::Heightfield;
@@ -148,11 +146,7 @@ impl CpuBackend {
             note: None,
             balance: None,
             merge: None,
-            rest_time: if prm.pressure() == Pressure::Swe && prm.bed() == Bed::Balanced {
-                scene.spec.model.rest_time
-            } else {
-                0.0
-            },
+            rest_time: scene.rest_time(),
         };
         b.place_initial_water(scene);
         b.rebuild_sheet();

@@ -2,7 +2,8 @@
 //! dissipation and boundary particles, and the sheet depth under falling water. The twin of
 //! `cpu::forces::acceleration` (`forces_cell_rows`, `forces_cells` and `forces_views`, which lay
 //! out the cells' search reach and the neighbours' attributes for the pair loop, have none:
-//! they move data only).
+//! they move data only; but `forces_views` also moves the rest levels of the still-water form
+//! toward the levels, the twin of `CpuBackend::relax_rest_levels`).
 
 use super::resident::{kernels, Bind, Kernel, Layouts, Resident};
 use super::GpuContext;

@@ -123,6 +123,12 @@ impl Plan {
         if !flat {
             terms.push(format!("{:?} bed", prm.bed()));
         }
+        let rest_time = scene.rest_time();
+        if rest_time > 0.0 {
+            terms.push(format!(
+                "still-water form (rest levels over τ = {rest_time} s)"
+            ));
+        }
         if prm.pressure() == Pressure::Swe && prm.bed() != Bed::Analytic && prm.momentum_ratio > 0.0
         {
             terms.push(format!(

@@ -11,7 +11,7 @@ pub mod spec;
 pub mod terrain;
 
 use crate::error::{located, Error, Result};
-use crate::model::params::SimParams;
+use crate::model::params::{Bed, Pressure, SimParams};
 use glam::DVec2;
 use region::Region;
 use serde::Deserialize;
@@ -346,6 +346,19 @@ impl Scene {
         let name = spec.name.clone().unwrap_or_else(|| stem.to_string());
         spec.name = Some(name.clone());
         resolve::resolve(spec, name, base, &ctx)
+    }
+
+    /// τ of the still-water form as the backends run it: `model.rest_time` with the swe pressure
+    /// and the balanced bed over terrain that is not flat (on a flat bed the form's weight is 0
+    /// and the pair sum is balanced already), else 0 (off).
+    pub fn rest_time(&self) -> f64 {
+        let prm = &self.params;
+        let (lo, hi) = self.terrain.min_max();
+        if prm.pressure() == Pressure::Swe && prm.bed() == Bed::Balanced && hi > lo {
+            self.spec.model.rest_time
+        } else {
+            0.0
+        }
     }
 
     /// Rough particle count: initial water plus all emitted over the run.

@@ -20,7 +20,7 @@ use crate::gpu::resident::{
 };
 use crate::gpu::sort::SortPass;
 use crate::gpu::stats::StatsPass;
-use crate::model::params::{Bed, Pressure, SimParams};
+use crate::model::params::SimParams;
 use crate::scene::region::Region;
 use crate::scene::Scene;
 use crate::state::{Emitter, Particles};
@@ -225,10 +225,7 @@ fn features(
         // Absorption makes particles heavier, so a scene that absorbs may come to span R.
         momentum: prm.momentum_ratio > 0.0
             && (mass_span > prm.momentum_ratio as f64 || merge_light.is_some()),
-        rest_rate: if prm.pressure() == Pressure::Swe
-            && prm.bed() == Bed::Balanced
-            && rest_time > 0.0
-        {
+        rest_rate: if rest_time > 0.0 {
             (1.0 / rest_time) as f32
         } else {
             0.0
@@ -365,7 +362,7 @@ impl GpuBackend {
             &parts,
             merge.map(|m| m.light),
             mass_span,
-            scene.spec.model.rest_time,
+            scene.rest_time(),
         ));
         let passes = Passes {
             sort: SortPass::new(&ctx, &layouts, &c)?,
