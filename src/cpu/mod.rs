@@ -44,7 +44,7 @@ pub struct Sheet {
     /// unless the bed is balanced.
     pub bed: Vec<f64>,
     /// Rest level of the real particle each entry copies; empty unless the still-water form is
-    /// on (`model.rest_time` > 0 with the balanced bed).
+    /// on (`Scene::rest_time` > 0).
     pub rest_level: Vec<f64>,
     /// Index of the real particle each entry copies; `flip` mirrors its velocity.
     pub src: Vec<u32>,
