@@ -196,9 +196,9 @@ pub fn acceleration(
 ///
 /// Next to walls: the pair sum −g Σ_l V_l (η_l − η_i) ∇W_il / f_l (f_l = 1 − B_l) equals the
 /// adjoint of the density map, −g Σ_l V_l (η_l − η̄_i) ∇W_il / f_l − g (η_i − η̄_i)/d_w
-/// ∂η_i/∂x_i, except for i's own term: this adds g δ (Σ_l V_l ∇W_il / f_l + ∂η_i/∂x_i / d_w), δ = η̄_i − η_i. With it
-/// the linearisation at rest is symmetric next to boundary particles, where the pairwise form's
-/// is not. η̄_i is the Shepard mean of the neighbours' levels taken back to x_i along the SPH
+/// ∂η_i/∂x_i, except for i's own term: this adds g δ (Σ_l V_l ∇W_il / f_l + ∂η_i/∂x_i / d_w),
+/// δ = η̄_i − η_i. With it the linearisation at rest is symmetric next to boundary particles,
+/// where the pairwise form's is not. η̄_i is the Shepard mean of the neighbours' levels taken back to x_i along the SPH
 /// surface gradient (the plain mean is biased wherever the surface slopes), and every level is
 /// taken relative to η_i, so all of it is exactly zero on a flat surface.
 #[derive(Default)]
@@ -291,10 +291,11 @@ impl WallTerm {
     /// gradient of the water's energy about the rest levels, E = ½ g ρw Σ_k V_k (η_k − η̂_k)²:
     /// a = pair sum + w (−∇E/m_i + g Σ V (η_l − η_i) ∇W_il / f_l), `lag_i` = η_i − η̂_i. E is a
     /// sum of squares and the rest levels change over τ, so at rest the linearisation is E's
-    /// Hessian, positive: a lake at rest stays there on any bed. The weight w is s(spread) /
-    /// ((1 + q⁴)(1 + (G/G_c)²)(1 + Λ²/ε²)), q = 10 |G| / |∇H|, G the SPH surface slope, Λ² the
-    /// lags' mean square about i: 1 in a still lake, 0 on a flat bed, in flows, in thin films on
-    /// slopes and in water that rises or falls.
+    /// Hessian, positive: a lake at rest stays there on any bed. The weight w is s(spread) s(n) /
+    /// ((1 + q⁴)(1 + (G/G_c)²)(1 + Λ²/ε²)), s smoothsteps of the kernel's water part and of the
+    /// neighbour count n, q = 10 |G| / |∇H|, G the SPH surface slope, Λ² the lags' mean square
+    /// about i: 1 in a still lake, 0 on a flat bed, in flows, in thin films on slopes, in water
+    /// that rises or falls and in ponds of a few particles.
     fn still_water(&self, me: &Me, prm: &SimParams, bed_grad: DVec2, lag_i: f64) -> DVec2 {
         if self.weight <= 0.0 || self.spread < 0.5 {
             return DVec2::ZERO;

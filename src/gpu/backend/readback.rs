@@ -115,13 +115,12 @@ impl GpuBackend {
             p.rho.push(mr[i][1] as f64);
             p.h.push(mr[i][2] as f64);
             p.omega.push(mr[i][3] as f64);
-            let z = pz[i][2];
-            p.z.push(if z.abs() < 1e38 { z as f64 } else { f64::NAN });
             // pz.w is the vertical speed in the air and the rest level on the sheet.
-            let w = pz[i][3];
-            let on_sheet = z.abs() >= 1e38;
-            p.vz.push(if on_sheet { 0.0 } else { w as f64 });
-            p.rest_level.push(if on_sheet && w > UNSET_LEVEL {
+            let [_, _, z, w] = pz[i];
+            let in_air = z.abs() < 1e38;
+            p.z.push(if in_air { z as f64 } else { f64::NAN });
+            p.vz.push(if in_air { w as f64 } else { 0.0 });
+            p.rest_level.push(if !in_air && w > UNSET_LEVEL {
                 w as f64
             } else {
                 f64::NAN
