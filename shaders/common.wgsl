@@ -157,9 +157,9 @@ struct Control {
     next_id: u32,
     // Neighbour census (summed over particles) of a pass run with COUNT (freshet bench):
     // density evaluations of ρ(h), candidates examined and accepted over those evaluations,
-    // forces candidates visited and accepted, density candidates read from the neighbour view;
-    // two words spare.
-    census: array<atomic<u32>, 8>,
+    // forces candidates visited and accepted, density candidates read from the neighbour view,
+    // boundary particles visited and accepted by the density evaluations, and by forces_walls.
+    census: array<atomic<u32>, 10>,
     // This step's grid (sort.wgsl `grid`): a window of whole cells over the sheet, its first
     // cell counted from the domain's origin; and the sheet's cell bounds `bounds` reduces for
     // it (reset after use). Cells keep their place in the domain, so the window changes which
@@ -175,7 +175,30 @@ struct Control {
     merged_total: atomic<u32>,
     // The fastest sheet particle after any kick since the upload (float bits).
     peak_bits: atomic<u32>,
-    pad_end: array<u32, 3>,
+    // Grid cells per search radius this step (step_begin, from h_hist), and the most it may
+    // take (the host's MAX_GRID_REACH).
+    reach: i32,
+    max_reach: i32,
+    pad_end: array<u32, 1>,
+    // The sheet's smoothing lengths by quarter-octaves below h_max (h_octaves), counted in the
+    // density pass for the next step's grid and reset by step_begin.
+    h_hist: array<atomic<u32>, GRID_H_BINS>,
+}
+
+// Bins of Control.h_hist; the last holds every h more than GRID_H_BINS − 1 quarter-octaves below h_max.
+const GRID_H_BINS: u32 = 16u;
+
+// The quarter-octaves from h to h_max, at most GRID_H_BINS − 1: the difference of their exponents
+// and two leading mantissa bits, exact integer arithmetic that the host repeats
+// (resident::h_octaves) when it uploads a state.
+fn h_octaves(h: f32) -> u32 {
+    let d = i32(bitcast<u32>(prm.h_max) >> 21u) - i32(bitcast<u32>(h) >> 21u);
+    return u32(clamp(d, 0, i32(GRID_H_BINS) - 1));
+}
+
+// The least h above every h of quarter-octave bin d (h_octaves).
+fn h_octave_top(d: u32) -> f32 {
+    return bitcast<f32>(((bitcast<u32>(prm.h_max) >> 21u) + 1u - d) << 21u);
 }
 
 @group(0) @binding(0) var<uniform> prm: Params;
@@ -211,7 +234,7 @@ fn cursor(c: u32) -> u32 {
 // (height, 1 if NoData, -, -) per terrain cell, row 0 south;
 @group(0) @binding(17) var terrain_view: texture_2d<f32>;
 // boundary particles (x, y, volume, 0) in the cell order of their static grid, and the grid's
-// cell starts;
+// cells (first particle, box of its particles; boundary_grid.rs);
 @group(0) @binding(18) var bnd_view: texture_2d<f32>;
 @group(0) @binding(19) var bstart_view: texture_2d<u32>;
 // shapes, three texels each: (kind 0 rect 1 circle 2 polygon, first vertex, vertex count, value),
@@ -457,9 +480,9 @@ fn image(e: u32, p: vec2<f32>, reach: f32) -> vec4<f32> {
     return m;
 }
 
-// Neighbour loops visit the cells within REACH of a point's cell: cells are 1/REACH of the
-// search radius, which bounds every h (smaller cells, fewer candidates to reject).
-const REACH: i32 = 2;
+// Neighbour loops visit the cells within `reach` of a point's cell: cells are 1/reach of the
+// search radius, which bounds every h (smaller cells, fewer candidates to reject). reach is 2
+// unless most of the sheet's h are well below the largest (step_begin).
 
 // This step's grid (Control's cell, nx, ny, gx0, gy0) as the functions below read it: a private
 // copy, which every entry point that uses them fills with load_grid() first. lavapipe compiles
@@ -467,6 +490,7 @@ const REACH: i32 = 2;
 // a neighbour search reads the grid about ten times per row.
 struct Grid {
     cell: f32,
+    reach: i32,
     nx: u32,
     ny: u32,
     gx0: i32,
@@ -476,11 +500,11 @@ struct Grid {
 var<private> sgrid: Grid;
 
 fn load_grid() {
-    sgrid = Grid(ctl.cell, ctl.nx, ctl.ny, ctl.gx0, ctl.gy0);
+    sgrid = Grid(ctl.cell, ctl.reach, ctl.nx, ctl.ny, ctl.gx0, ctl.gy0);
 }
 
 fn radius() -> f32 {
-    return sgrid.cell * f32(REACH);
+    return sgrid.cell * f32(sgrid.reach);
 }
 
 // The grid cell index of a sheet particle's position, as the sort bins it.
@@ -501,8 +525,11 @@ fn cell_of(p: vec2<f32>) -> vec2<i32> {
     return domain_cell(p) - vec2<i32>(sgrid.gx0, sgrid.gy0);
 }
 
-// The neighbour search around a point visits ROWS grid rows around each of its images.
-const ROWS: u32 = 5u; // 2 REACH + 1
+// The neighbour search around a point visits at most 2 reach + 1 grid rows around each of
+// its images.
+fn max_rows() -> u32 {
+    return u32(2 * sgrid.reach + 1);
+}
 
 // One row of the search: `q` is the point's image, `s` and `t` the image's reflection (±1 per
 // axis) and translation, `span` the slots of the row's cells, `image` 0 for the point itself.
@@ -572,9 +599,9 @@ fn search_slack() -> f32 {
 }
 
 // Grid rows per image that a search of radius `reach` visits: the rows its disc can reach,
-// at most ROWS (the disc of radius() spans them all).
+// at most max_rows() (the disc of radius() spans them all).
 fn rows_within(reach: f32) -> u32 {
-    return min(u32(2.0 * inflated(reach) / sgrid.cell) + 2u, ROWS);
+    return min(u32(2.0 * inflated(reach) / sgrid.cell) + 2u, max_rows());
 }
 
 // Rows to search around x for neighbours closer than `reach`: rows_within(reach) for each of
@@ -604,7 +631,7 @@ fn band_half_width(y: f32, y0: f32, y1: f32, rr: f32) -> f32 {
 // start at the lowest its disc reaches, and the row's columns are clipped to the disc (an
 // image farther than `reach` from its edge is skipped), so a small h visits few cells. Only
 // candidates at r ≥ reach are left out, and the rest keep their order: sums over r < reach
-// are those of the full 5 × 5 block, bit for bit.
+// are those of the whole (2 sgrid.reach + 1)² block, bit for bit.
 fn search_row_within(x: vec2<f32>, k: u32, reach: f32) -> Row {
     let per_image = rows_within(reach);
     let e = image_of(image_set(x), k / per_image);
@@ -616,13 +643,13 @@ fn search_row_within(x: vec2<f32>, k: u32, reach: f32) -> Row {
     let q = im.xy * x + im.zw;
     let c = cell_of(q);
     let cell = sgrid.cell;
-    let lowest = max(i32(floor((q.y - rr) / cell)) - sgrid.gy0, c.y - REACH);
+    let lowest = max(i32(floor((q.y - rr) / cell)) - sgrid.gy0, c.y - sgrid.reach);
     let cy = lowest + i32(k % per_image);
     let cols = disc_columns(q, cy, rr);
-    if (cols.x > cols.y || cy > c.y + REACH) {
+    if (cols.x > cols.y || cy > c.y + sgrid.reach) {
         return Row(q, im.xy, im.zw, vec2<u32>(0u), e, vec2<u32>(0u), cy);
     }
-    let cells = cols_cells(max(cols.x, c.x - REACH), min(cols.y, c.x + REACH), cy);
+    let cells = cols_cells(max(cols.x, c.x - sgrid.reach), min(cols.y, c.x + sgrid.reach), cy);
     return Row(q, im.xy, im.zw, cells_span(cells), e, cells, cy);
 }
 
@@ -698,21 +725,38 @@ fn boundary_sums(x: vec2<f32>, h: f32) -> vec2<f32> {
     let kc = support(h);
     for (var dy = -1; dy <= 1; dy++) {
         let span = bnd_span(x, dy, h);
+        if (COUNT) {
+            bnd_visited += span.y - span.x;
+        }
         for (var k = span.x; k < span.y; k++) {
             let b = bnd(k);
             let r = distance(x, b.xy);
             if (r < h) {
                 s += b.z * w_dwdh(r, kc);
+                if (COUNT) {
+                    bnd_accepted += 1u;
+                }
             }
         }
     }
     return s;
 }
 
+// The boundary particles a particle's searches visited and accepted (COUNT only), into
+// Control.census[word] and [word + 1]: 6 for the density pass's evaluations, 8 for forces_walls.
+var<private> bnd_visited: u32;
+var<private> bnd_accepted: u32;
+
+fn count_boundary(word: u32) {
+    atomicAdd(&ctl.census[word], bnd_visited);
+    atomicAdd(&ctl.census[word + 1u], bnd_accepted);
+}
+
 // The slots of row dy of the 3 × 3 cells of the static boundary grid around p (cells of h_max),
 // only those of the cells the disc of radius `reach` can meet, as search_row_within clips the
-// sheet's rows: a boundary particle left out lies at r ≥ reach and would add nothing, and the
-// rest keep their order. The disc is often much smaller than the cells.
+// sheet's rows, and of those from the first to the last whose particles' box it meets
+// (boundary_grid.rs): a boundary particle left out lies at r ≥ reach and would add nothing,
+// and the rest keep their order. The disc is often much smaller than the cells.
 fn bnd_span(p: vec2<f32>, dy: i32, reach: f32) -> vec2<u32> {
     let o = p - vec2<f32>(prm.borigin_x, prm.borigin_y);
     let c = vec2<i32>(floor(o / prm.bcell));
@@ -726,12 +770,43 @@ fn bnd_span(p: vec2<f32>, dy: i32, reach: f32) -> vec2<u32> {
     }
     let a = max(max(i32(floor((o.x - w) / prm.bcell)), c.x - 1), 0);
     let b = min(min(i32(floor((o.x + w) / prm.bcell)), c.x + 1), i32(prm.bnx) - 1);
-    if (a > b) {
+    // The boxes' corners are rounded outward to 1/65535 of a cell; the f32 arithmetic of the
+    // offsets is within the search's slack.
+    let rr = inflated(reach) + 2.0 * prm.bcell / 65535.0 + search_slack();
+    let row = u32(cy) * prm.bnx;
+    var first = 0u;
+    var last = -1;
+    for (var cx = a; cx <= b; cx++) {
+        let t = textureLoad(bstart_view, nb_texel(row + u32(cx)), 0);
+        if (bnd_box_meets(t, o, vec2<f32>(f32(cx), f32(cy)), rr)) {
+            if (last < a) {
+                first = t.x;
+            }
+            last = cx;
+        }
+    }
+    if (last < a) {
         return vec2<u32>(0u, 0u);
     }
-    let row = u32(cy) * prm.bnx;
-    let first = textureLoad(bstart_view, nb_texel(row + u32(a)), 0).x;
-    return vec2<u32>(first, textureLoad(bstart_view, nb_texel(row + u32(b) + 1u), 0).x);
+    return vec2<u32>(first, textureLoad(bstart_view, nb_texel(row + u32(last) + 1u), 0).x);
+}
+
+// Whether the disc of radius rr around o (from the grid's origin) meets the box of the
+// particles of the boundary cell at `corner` (in cells) whose table texel is t: (first, low
+// corner, high corner, -), corners as two 16-bit fractions of the side; never where it is empty.
+fn bnd_box_meets(t: vec4<u32>, o: vec2<f32>, corner: vec2<f32>, rr: f32) -> bool {
+    let lo = (corner + bnd_box_corner(t.y)) * prm.bcell;
+    let hi = (corner + bnd_box_corner(t.z)) * prm.bcell;
+    if (lo.x > hi.x) {
+        return false;
+    }
+    let gap = max(max(lo - o, o - hi), vec2<f32>(0.0));
+    return dot(gap, gap) < rr * rr;
+}
+
+// A box corner of the boundary grid's table, in cells: x in the low 16 bits, y in the high.
+fn bnd_box_corner(w: u32) -> vec2<f32> {
+    return vec2<f32>(f32(w & 0xffffu), f32(w >> 16u)) / 65535.0;
 }
 
 fn shape_contains(s: u32, p: vec2<f32>) -> bool {

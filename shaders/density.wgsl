@@ -114,12 +114,22 @@ fn rho_of_h(x: vec2<f32>, h: f32) -> vec2<f32> {
     return vec2<f32>(rho, drho);
 }
 
+// The workgroup's count of its particles' h by quarter-octave, added to Control.h_hist once
+// per bin and workgroup (an atomic per particle on a few shared words would serialise the cores).
+var<workgroup> group_hist: array<atomic<u32>, GRID_H_BINS>;
+
 @compute @workgroup_size(64)
-fn density(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+fn density(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lane: u32) {
     let i = linear(gid, nwg);
     load_grid();
+    if (lane < GRID_H_BINS) {
+        atomicStore(&group_hist[lane], 0u);
+    }
+    workgroupBarrier();
     if (ctl.running != 0u && i < ctl.n_sheet) {
-        let h = bitcast<u32>(solve(i));
+        let hf = solve(i);
+        atomicAdd(&group_hist[h_octaves(hf)], 1u);
+        let h = bitcast<u32>(hf);
         // The sheet's largest h: only a particle that a plain load shows may raise it takes the
         // atomic (one per particle on one word would serialise every core on it).
         if (h > atomicLoad(&ctl.hmax_bits)) {
@@ -132,6 +142,14 @@ fn density(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
             atomicAdd(&ctl.census[1], visited);
             atomicAdd(&ctl.census[2], accepted);
             atomicAdd(&ctl.census[5], read);
+            count_boundary(6u);
+        }
+    }
+    workgroupBarrier();
+    if (lane < GRID_H_BINS) {
+        let count = atomicLoad(&group_hist[lane]);
+        if (count > 0u) {
+            atomicAdd(&ctl.h_hist[lane], count);
         }
     }
 }

@@ -14,7 +14,7 @@ fn wave_speed(rho: f32) -> f32 {
 }
 
 // The cell view for the pair loop, per grid cell: (first slot, the largest h of the
-// (2 REACH + 1)² block of cells around it as bits, -, -), from the cells' largest h, which are
+// (2 reach + 1)² block of cells around it as bits, -, -), from the cells' largest h, which are
 // final once the density dispatch has ended. A particle's searches, its mirror images' included, visit only cells of its own
 // cell's block, so max(h_i, the block's h) bounds max(h_i, h_j) over every candidate j. The
 // block's maximum is taken in two passes, along the row and then down the column, through the
@@ -30,7 +30,7 @@ fn forces_cell_rows(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_
         let cx = i32(c % sgrid.nx);
         let row = c - u32(cx);
         var most = 0u;
-        for (var x = max(cx - REACH, 0); x <= min(cx + REACH, nx - 1); x++) {
+        for (var x = max(cx - sgrid.reach, 0); x <= min(cx + sgrid.reach, nx - 1); x++) {
             most = max(most, atomicLoad(&cells[row + u32(x)]));
         }
         atomicStore(&cells[cursor(c)], most);
@@ -48,7 +48,7 @@ fn forces_cells(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
         let cx = c % sgrid.nx;
         let cy = i32(c / sgrid.nx);
         var block = 0u;
-        for (var y = max(cy - REACH, 0); y <= min(cy + REACH, ny - 1); y++) {
+        for (var y = max(cy - sgrid.reach, 0); y <= min(cy + sgrid.reach, ny - 1); y++) {
             block = max(block, atomicLoad(&cells[cursor(u32(y) * sgrid.nx + cx)]));
         }
         let own = atomicLoad(&cells[c]);
@@ -405,12 +405,18 @@ fn forces_walls(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     if (BOUNDARY) {
         for (var dy = -1; dy <= 1; dy++) {
             let span = bnd_span(me.xy, dy, mi.z);
+            if (COUNT) {
+                bnd_visited += span.y - span.x;
+            }
             for (var k = span.x; k < span.y; k++) {
                 let bp = bnd(k);
                 let x = me.xy - bp.xy;
                 let r = length(x);
                 if (r >= mi.z || r <= 0.0) {
                     continue;
+                }
+                if (COUNT) {
+                    bnd_accepted += 1u;
                 }
                 let gi = grad_factor(r, mi.z) * x;
                 let v = bp.z;
@@ -437,4 +443,7 @@ fn forces_walls(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
         a -= prm.gravity * bed_sample(me.xy).yz;
     }
     ax[i] = vec4<f32>(a, ax[i].zw);
+    if (COUNT) {
+        count_boundary(8u);
+    }
 }

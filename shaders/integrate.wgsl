@@ -55,13 +55,43 @@ fn step_begin() {
     ctl.remaining = rem - dt;
     ctl.elapsed += dt;
     // This step's search radius: 1.25 × the largest h, within [h0, h_max], as the CPU's grid
-    // cell (CpuBackend::rebuild_sheet); the grid's cells are 1/REACH of it. Which cells the
-    // grid holds, the sort decides once the particles have moved (sort.wgsl `grid`).
+    // cell (CpuBackend::rebuild_sheet); the grid's cells are 1/reach of it (grid_reach). Which
+    // cells the grid holds, the sort decides once the particles have moved (sort.wgsl `grid`).
     let hmax = max(bitcast<f32>(atomicLoad(&ctl.hmax_bits)), prm.h0);
-    ctl.cell = clamp(1.25 * hmax, prm.h0, prm.h_max) / f32(REACH);
+    let radius = clamp(1.25 * hmax, prm.h0, prm.h_max);
+    ctl.reach = grid_reach(radius);
+    ctl.cell = radius / f32(ctl.reach);
     atomicStore(&ctl.rate_bits, 0u);
     atomicStore(&ctl.accdt_bits, 0x7f7fffffu);
     atomicStore(&ctl.hmax_bits, 0u);
+}
+
+// Grid cells per search radius: 2, unless the sheet's typical h (its GRID_QUANTILE, from the
+// last density pass's h_hist) is well below the largest, as where thin films or a few spread
+// particles set the radius: then cells of about 1.25 × that h / 2, as a sheet of uniform h
+// has, up to ctl.max_reach, and never below h0 / 2 (the cell arrays' capacity). A particle's
+// search visits fewer candidates in finer cells; the sort pays per cell. Resets h_hist.
+const GRID_QUANTILE: f32 = 0.5;
+fn grid_reach(radius: f32) -> i32 {
+    var total = 0u;
+    for (var d = 0u; d < GRID_H_BINS; d++) {
+        total += atomicLoad(&ctl.h_hist[d]);
+    }
+    // From the smallest h up: the least bin top with at least the quantile below it.
+    var below = 0u;
+    var typical = prm.h_max;
+    var found = total == 0u;
+    for (var d = GRID_H_BINS; d > 0u; d--) {
+        below += atomicLoad(&ctl.h_hist[d - 1u]);
+        atomicStore(&ctl.h_hist[d - 1u], 0u);
+        if (!found && f32(below) >= GRID_QUANTILE * f32(total)) {
+            typical = h_octave_top(d - 1u);
+            found = true;
+        }
+    }
+    let finest = i32(floor(2.0 * radius / prm.h0));
+    let wanted = i32(floor(2.0 * radius / (1.25 * typical)));
+    return clamp(wanted, 2, max(min(ctl.max_reach, finest), 2));
 }
 
 // The restraint (integrate::restraint): v / (1 + s) with s = β d ΔH̄ / h_D².

@@ -48,7 +48,7 @@ fn is_overrun(i: u32) -> bool {
         return false;
     }
     let l = light(i);
-    for (var k = 0u; k < ROWS; k++) {
+    for (var k = 0u; k < max_rows(); k++) {
         let row = search_row(l.x, k);
         for (var j = row.span.x; j < row.span.y; j++) {
             if (overrun_by(l, i, j) >= 0.0) {
@@ -64,7 +64,7 @@ fn absorber(i: u32) -> u32 {
     let l = light(i);
     var best = NONE;
     var best_r = 3.0e38;
-    for (var k = 0u; k < ROWS; k++) {
+    for (var k = 0u; k < max_rows(); k++) {
         let row = search_row(l.x, k);
         for (var j = row.span.x; j < row.span.y; j++) {
             let r = overrun_by(l, i, j);
@@ -112,7 +112,7 @@ fn merge_absorb(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     var dm = 0.0;
     var dx = vec2<f32>(0.0);
     var dp = vec2<f32>(0.0);
-    for (var k = 0u; k < ROWS; k++) {
+    for (var k = 0u; k < max_rows(); k++) {
         let row = search_row(me.xy, k);
         for (var j = row.span.x; j < row.span.y; j++) {
             if (order[j] == i) {

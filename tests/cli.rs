@@ -757,9 +757,18 @@ fn the_scene_bench_explains_its_gpu_step() {
             "sort + reorder",
             "density",
             "forces",
+            "forces: cell reach",
+            "forces: views",
+            "forces: pair loop",
+            "forces: walls and bed",
             "kick"
         ]
     );
+    // The forces' stages are timed alone as well, and say whose they are.
+    let stages: Vec<&serde_json::Value> =
+        passes.iter().filter(|p| !p["stage_of"].is_null()).collect();
+    assert_eq!(stages.len(), 4);
+    assert!(stages.iter().all(|p| p["stage_of"] == "forces"));
     assert!(passes.iter().all(|p| p["wall_ms"].as_f64().unwrap() > 0.0));
     let census = &gpu["census"];
     let (visited, accepted) = (
@@ -773,6 +782,17 @@ fn the_scene_bench_explains_its_gpu_step() {
         census["density_read"].as_f64().unwrap() >= census["density_accepted"].as_f64().unwrap(),
         "{census}"
     );
+    let reach = census["grid_reach"].as_i64().unwrap();
+    assert!((2..=4).contains(&reach), "{census}");
+    for part in ["density", "walls"] {
+        let (v, a) = (
+            census[format!("{part}_boundary_visited")].as_f64().unwrap(),
+            census[format!("{part}_boundary_accepted")]
+                .as_f64()
+                .unwrap(),
+        );
+        assert!(v >= a && a >= 0.0, "{census}");
+    }
     assert!(gpu["reference_bound"][0].as_f64().unwrap() > 0.0);
     assert_eq!(gpu["particles_end"], 2400);
     let cpu = row("cpu");

@@ -754,3 +754,66 @@ fn outflows_and_friction_zones_act_alike_on_both_backends() {
     close("vx in zone", gpu.1, cpu.1, 0.05, 0.02);
     close("vx beside", gpu.2, cpu.2, 0.05, 0.02);
 }
+
+/// Finer grid cells change which cells hold the particles and so the order of the sums, not
+/// who neighbours whom. On Ritter's dam break the dry front's h is far above the bulk's, so by
+/// 3 s the device picks more than two cells per search radius; one step from that state, held
+/// at two and left free, gives the same neighbour counts and the same particles to f32
+/// round-off. (A search that missed a cell of its disc would change the counts.)
+#[test]
+fn finer_cells_leave_every_neighbour_set_as_it_was() {
+    let s = common::scene("ritter.toml", &[]);
+    let Some(mut a) = gpu(&s) else {
+        return;
+    };
+    a.advance_to(3.0).unwrap();
+    assert!(a.grid_reach() > 2, "reach {} at 3 s", a.grid_reach());
+    let state = a.save_state().unwrap();
+    let step = |max_reach: Option<i32>| {
+        let mut b = gpu(&s).unwrap();
+        b.load_state(&state).unwrap();
+        if let Some(r) = max_reach {
+            b.set_max_reach(r);
+        }
+        assert!(!b.advance(10.0, 1).unwrap());
+        (b.grid_reach(), b.stats().unwrap(), b.snapshot().unwrap())
+    };
+    let (fine_reach, fine, fs) = step(None);
+    let (coarse_reach, coarse, cs) = step(Some(2));
+    assert!(
+        fine_reach > 2 && coarse_reach == 2,
+        "{fine_reach} {coarse_reach}"
+    );
+    assert_eq!(fine.neighbours_min, coarse.neighbours_min);
+    assert_eq!(fine.neighbours_max, coarse.neighbours_max);
+    assert_eq!(fine.neighbours_mean, coarse.neighbours_mean);
+    let by_id = |s: &freshet::backend::Snapshot| {
+        let mut k: Vec<usize> = (0..s.id.len()).collect();
+        k.sort_by_key(|&i| s.id[i]);
+        k
+    };
+    let (fk, ck) = (by_id(&fs), by_id(&cs));
+    let mut differ = 0;
+    for (&i, &j) in fk.iter().zip(&ck) {
+        assert_eq!(fs.id[i], cs.id[j]);
+        let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-3);
+        assert!(
+            (fs.pos[i] - cs.pos[j]).length() < 1e-5
+                && rel(fs.rho[i], cs.rho[j]) < 1e-4
+                && rel(fs.h[i], cs.h[j]) < 1e-4,
+            "particle {}: {:?} ρ {} h {} against {:?} ρ {} h {}",
+            fs.id[i],
+            fs.pos[i],
+            fs.rho[i],
+            fs.h[i],
+            cs.pos[j],
+            cs.rho[j],
+            cs.h[j]
+        );
+        differ += usize::from(fs.rho[i] != cs.rho[j]);
+    }
+    eprintln!(
+        "reach {fine_reach} against 2: {differ} of {} densities differ in round-off",
+        fk.len()
+    );
+}

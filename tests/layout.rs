@@ -242,7 +242,10 @@ fn control() -> Vec<Field> {
         merged => "merged",
         merged_total => "merged_total",
         peak_bits => "peak_bits",
+        reach => "reach",
+        max_reach => "max_reach",
         pad => "pad_end",
+        h_hist => "h_hist",
     })
 }
 

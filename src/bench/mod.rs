@@ -84,14 +84,18 @@ pub struct BenchRow {
 #[derive(Debug, Serialize)]
 pub struct PassRow {
     pub pass: String,
+    /// The pass group this row is a stage of (its time is part of that group's).
+    pub stage_of: Option<String>,
     /// Wall clock of the group repeated alone, device sync included.
     pub wall_ms: f64,
     /// The device's timestamps around it, where the adapter has them.
     pub device_ms: Option<f64>,
-    pub streamed_bytes_per_particle: f64,
-    pub gathered_bytes_per_particle: f64,
+    /// The traffic model's bytes per particle (None for a stage of a pass, which the model
+    /// counts with its pass).
+    pub streamed_bytes_per_particle: Option<f64>,
+    pub gathered_bytes_per_particle: Option<f64>,
     /// Time per step at the reference bandwidth: streamed only, and with every gather.
-    pub reference_ms: (f64, f64),
+    pub reference_ms: Option<(f64, f64)>,
 }
 
 #[derive(Debug, Serialize)]
@@ -196,11 +200,12 @@ fn explain(g: &mut GpuBackend, particles: u64) -> Result<Explained> {
             let m = model.iter().find(|m| m.pass == t.name);
             PassRow {
                 pass: t.name.to_string(),
+                stage_of: t.stage_of.map(str::to_string),
                 wall_ms: t.wall_ms,
                 device_ms: t.device_ms,
-                streamed_bytes_per_particle: m.map_or(0.0, |m| m.streamed_bytes),
-                gathered_bytes_per_particle: m.map_or(0.0, |m| m.gathered_bytes),
-                reference_ms: m.map_or((0.0, 0.0), |m| m.reference_ms(particles)),
+                streamed_bytes_per_particle: m.map(|m| m.streamed_bytes),
+                gathered_bytes_per_particle: m.map(|m| m.gathered_bytes),
+                reference_ms: m.map(|m| m.reference_ms(particles)),
             }
         })
         .collect();
@@ -303,17 +308,20 @@ fn print_explained(
         "        {:<26} {:>9} {:>9} {:>9} {:>9} {:>10}",
         "pass (ms/step)", "wall", "device", "B/p read", "B/p gath", "H100 ms"
     );
+    let or_dash = |v: Option<String>| v.unwrap_or_else(|| "-".to_string());
     for p in passes {
-        let device = p.device_ms.map_or("-".to_string(), |d| format!("{d:.3}"));
+        let label = match p.stage_of {
+            Some(_) => format!("  {}", p.pass),
+            None => p.pass.clone(),
+        };
         println!(
-            "        {:<26} {:>9.3} {:>9} {:>9.0} {:>9.0} {:>4.3}–{:.3}",
-            p.pass,
+            "        {:<26} {:>9.3} {:>9} {:>9} {:>9} {:>10}",
+            label,
             p.wall_ms,
-            device,
-            p.streamed_bytes_per_particle,
-            p.gathered_bytes_per_particle,
-            p.reference_ms.0,
-            p.reference_ms.1
+            or_dash(p.device_ms.map(|d| format!("{d:.3}"))),
+            or_dash(p.streamed_bytes_per_particle.map(|b| format!("{b:.0}"))),
+            or_dash(p.gathered_bytes_per_particle.map(|b| format!("{b:.0}"))),
+            or_dash(p.reference_ms.map(|(lo, hi)| format!("{lo:.3}–{hi:.3}"))),
         );
     }
     if let Some(c) = census {
@@ -327,6 +335,19 @@ fn print_explained(
             c.forces_visited,
             c.forces_accepted,
             100.0 * c.forces_accepted / c.forces_visited.max(1e-9)
+        );
+        if c.density_boundary_visited + c.walls_boundary_visited > 0.0 {
+            println!(
+                "        boundary particles per particle: density {:.1} visited / {:.1} accepted, walls {:.1} / {:.1}",
+                c.density_boundary_visited,
+                c.density_boundary_accepted,
+                c.walls_boundary_visited,
+                c.walls_boundary_accepted
+            );
+        }
+        println!(
+            "        grid: {} cells per search radius, cells of {:.4} m, {} in the window",
+            c.grid_reach, c.grid_cell, c.grid_cells
         );
     }
     if let Some((lo, hi)) = bound {

@@ -9,7 +9,8 @@
 //! - **gathered**: the neighbour reads the census counts, one 16-byte texel of a neighbour view
 //!   per fetch (density: (x, y, m) per candidate read from the view by a search; forces:
 //!   (x, y, m, h) per candidate, (vx, vy, ρ, Ω) per accepted, and 1/(1 − B) per accepted with
-//!   the balanced bed's wall term). This is the extra traffic if none of them hit the cache.
+//!   the balanced bed's wall term; both: (x, y, V) per boundary particle visited). This is the
+//!   extra traffic if none of them hit the cache.
 
 use crate::gpu::bindings;
 use crate::gpu::resident::per_particle_bytes;
@@ -88,10 +89,11 @@ pub fn traffic(census: &Census) -> Vec<PassTraffic> {
                 })
                 .sum();
             let gathered = match pass {
-                "density" => 16.0 * census.density_read,
+                "density" => 16.0 * (census.density_read + census.density_boundary_visited),
                 "forces" => {
                     16.0 * (census.forces_visited
-                        + census.forces_texels_accepted * census.forces_accepted)
+                        + census.forces_texels_accepted * census.forces_accepted
+                        + census.walls_boundary_visited)
                 }
                 _ => 0.0,
             };
@@ -119,6 +121,13 @@ mod tests {
             forces_visited: 50.0,
             forces_accepted: 25.0,
             forces_texels_accepted: 1.0,
+            density_boundary_visited: 0.0,
+            density_boundary_accepted: 0.0,
+            walls_boundary_visited: 0.0,
+            walls_boundary_accepted: 0.0,
+            grid_reach: 2,
+            grid_cell: 1.0,
+            grid_cells: 1,
         };
         let t = traffic(&census);
         let density = t.iter().find(|p| p.pass == "density").unwrap();
@@ -132,6 +141,16 @@ mod tests {
         });
         let forces = walled.iter().find(|p| p.pass == "forces").unwrap();
         assert_eq!(forces.gathered_bytes, 16.0 * (50.0 + 2.0 * 25.0));
+        // Boundary particles are one texel each where a search visits them.
+        let bounded = traffic(&Census {
+            density_boundary_visited: 12.0,
+            walls_boundary_visited: 7.0,
+            ..census.clone()
+        });
+        let density = bounded.iter().find(|p| p.pass == "density").unwrap();
+        assert_eq!(density.gathered_bytes, 16.0 * (45.0 + 12.0));
+        let forces = bounded.iter().find(|p| p.pass == "forces").unwrap();
+        assert_eq!(forces.gathered_bytes, 16.0 * (50.0 + 25.0 + 7.0));
         // density binds positions, masses and accelerations (16 bytes each per particle); its
         // neighbour reads are gathers.
         assert_eq!(density.streamed_bytes, 48.0);

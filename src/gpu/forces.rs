@@ -60,11 +60,43 @@ impl ForcesPass {
         cells: u32,
         max_dim: u32,
     ) {
+        for stage in 0..STAGES.len() {
+            self.record_stage(stage, pass, b, res, n, cells, max_dim);
+        }
+    }
+
+    /// Records stage `stage` of [`STAGES`] alone (`freshet bench` times each): the pass is
+    /// the stages in order.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record_stage(
+        &self,
+        stage: usize,
+        pass: &mut wgpu::ComputePass,
+        b: Bind,
+        res: &Resident,
+        n: u32,
+        cells: u32,
+        max_dim: u32,
+    ) {
         let cells = cells.min(res.sizes.max_cells);
-        self.cell_rows.dispatch(pass, b, cells, max_dim);
-        self.cells.dispatch(pass, b, cells, max_dim);
-        self.views.dispatch(pass, b, n, max_dim);
-        self.pairs.dispatch(pass, b, n, max_dim);
-        self.walls.dispatch(pass, b, n, max_dim);
+        match stage {
+            0 => {
+                self.cell_rows.dispatch(pass, b, cells, max_dim);
+                self.cells.dispatch(pass, b, cells, max_dim);
+            }
+            1 => self.views.dispatch(pass, b, n, max_dim),
+            2 => self.pairs.dispatch(pass, b, n, max_dim),
+            _ => self.walls.dispatch(pass, b, n, max_dim),
+        }
     }
 }
+
+/// The forces pass's stages, in order, as `freshet bench` labels their rows: the cells'
+/// search reach (per cell), the neighbour views, the pair loop, and the boundary particles
+/// with the bed slope.
+pub const STAGES: [&str; 4] = [
+    "forces: cell reach",
+    "forces: views",
+    "forces: pair loop",
+    "forces: walls and bed",
+];

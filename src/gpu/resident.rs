@@ -126,8 +126,9 @@ pub struct Control {
     pub next_id: u32,
     /// Neighbour census of a counting pass (`freshet bench`): density evaluations, density
     /// candidates examined and accepted, forces candidates visited and accepted, density
-    /// candidates read from the neighbour view.
-    pub census: [u32; 8],
+    /// candidates read from the neighbour view, boundary particles visited and accepted by
+    /// the density evaluations and by the forces' walls.
+    pub census: [u32; 10],
     /// This step's grid window: its first cell (from the domain's origin), and the sheet's
     /// cell bounds the sort reduces for it (reset to [`EMPTY_BOUNDS`] after use).
     pub gx0: i32,
@@ -139,11 +140,32 @@ pub struct Control {
     pub merged: u32,
     pub merged_total: u32,
     pub peak_bits: u32,
-    pub pad: [u32; 3],
+    /// Grid cells per search radius this step (`grid_reach` in integrate.wgsl), and the most
+    /// it may take.
+    pub reach: i32,
+    pub max_reach: i32,
+    pub pad: [u32; 1],
+    /// The sheet's smoothing lengths by quarter-octaves below h_max ([`h_octaves`]), which the
+    /// density pass counts and the next step's grid reads.
+    pub h_hist: [u32; GRID_H_BINS],
+}
+
+/// Bins of [`Control::h_hist`] (`GRID_H_BINS` in common.wgsl).
+pub const GRID_H_BINS: usize = 16;
+
+/// The quarter-octaves from `h` to `h_max`, at most `GRID_H_BINS` − 1: `h_octaves` in common.wgsl,
+/// the same integer arithmetic on the f32 bits, so that an uploaded state's histogram is the
+/// one the device's density pass would have counted.
+pub fn h_octaves(h: f32, h_max: f32) -> usize {
+    let d = (h_max.to_bits() >> 21) as i32 - (h.to_bits() >> 21) as i32;
+    d.clamp(0, GRID_H_BINS as i32 - 1) as usize
 }
 
 /// The sheet's cell bounds before any particle is counted (lo, hi): empty.
 pub const EMPTY_BOUNDS: (i32, i32) = (1 << 30, -(1 << 30));
+
+/// Byte offset of [`Control::max_reach`].
+pub const MAX_REACH_OFFSET: u64 = std::mem::offset_of!(Control, max_reach) as u64;
 
 /// Byte offset of [`Control::census`].
 pub const CENSUS_OFFSET: u64 = std::mem::offset_of!(Control, census) as u64;
@@ -414,7 +436,7 @@ pub struct ParticleSet {
 pub struct StaticData<'a> {
     pub terrain: &'a [[f32; 2]],
     pub boundary: &'a [[f32; 4]],
-    pub boundary_start: &'a [u32],
+    pub boundary_cells: &'a [[u32; 4]],
     pub geo: &'a [[f32; 4]],
     pub emit: &'a [u32],
 }
@@ -649,7 +671,7 @@ impl Resident {
                     &bytes,
                 )
             };
-            use wgpu::TextureFormat::{R32Uint, Rg32Float, Rgba32Float};
+            use wgpu::TextureFormat::{Rg32Float, Rgba32Float, Rgba32Uint};
             let terrain = table("terrain", Rg32Float, 8, bytemuck::cast_slice(data.terrain));
             let bnd = table(
                 "boundary",
@@ -659,9 +681,9 @@ impl Resident {
             );
             let bstart = table(
                 "boundary grid",
-                R32Uint,
-                4,
-                bytemuck::cast_slice(data.boundary_start),
+                Rgba32Uint,
+                16,
+                bytemuck::cast_slice(data.boundary_cells),
             );
             let geo = table("geometry", Rgba32Float, 16, bytemuck::cast_slice(data.geo));
             let static_of: Vec<wgpu::TextureView> = [&terrain, &bnd, &bstart, &geo]
@@ -950,7 +972,25 @@ pub fn kernels(
 
 #[cfg(test)]
 mod tests {
-    use super::split_half_cell;
+    use super::{h_octaves, split_half_cell, GRID_H_BINS};
+
+    /// Quarter-octaves below h_max: 0 at h_max, four per halving, the last bin for all below.
+    #[test]
+    fn smoothing_lengths_fall_into_quarter_octaves_below_h_max() {
+        let h_max = 7.98f32;
+        assert_eq!(h_octaves(h_max, h_max), 0);
+        assert_eq!(h_octaves(h_max * 1.5, h_max), 0);
+        assert_eq!(h_octaves(h_max / 2.0, h_max), 4);
+        assert_eq!(h_octaves(h_max / 4.0, h_max), 8);
+        assert_eq!(h_octaves(h_max * 0.8, h_max), 1);
+        assert_eq!(h_octaves(1e-6, h_max), GRID_H_BINS - 1);
+        let mut last = 0;
+        for k in 0..2000 {
+            let d = h_octaves(h_max * 0.999f32.powi(k), h_max);
+            assert!(d >= last && d <= last + 1, "{k}: {d} after {last}");
+            last = d;
+        }
+    }
 
     /// Every odd multiple of hi up to the grid's last node is exact in f32, and hi + lo is
     /// half the cell to f32 precision of the sum.

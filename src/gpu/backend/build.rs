@@ -2,6 +2,7 @@
 //! geometry), the scene's features, the sizes and limits, the emission queues, then the device
 //! buffers and pipelines; the initial state is uploaded last.
 
+use super::boundary_grid;
 use super::shape_grid::ShapeGrid;
 use super::{f32x4, GpuBackend, Passes, GRID_REACH};
 use crate::cpu::grid::NeighbourGrid;
@@ -36,7 +37,8 @@ const BATCH_MAX: u32 = 64;
 pub(super) struct Tables {
     pub terrain: Vec<[f32; 2]>,
     pub boundary: Vec<[f32; 4]>,
-    pub boundary_start: Vec<u32>,
+    /// The boundary grid's cells: first particle and the box of its particles.
+    pub boundary_cells: Vec<[u32; 4]>,
     /// The boundary grid: cells along x and y, cell size, lower corner.
     bnx: usize,
     bny: usize,
@@ -70,13 +72,20 @@ impl Tables {
         );
         let bgrid = NeighbourGrid::build(bpos, hmax, lo, hi);
         let (_, _, bnx, bny, bstart, bitems) = bgrid.raw();
-        let boundary = bitems
+        let boundary: Vec<[f32; 4]> = bitems
             .iter()
             .map(|&k| {
                 let p = bpos[k as usize];
                 f32x4(p.x, p.y, bvol[k as usize], 0.0)
             })
             .collect();
+        let boundary_cells = boundary_grid::cell_table(
+            bstart,
+            &boundary,
+            bnx,
+            [lo.x as f32, lo.y as f32],
+            hmax as f32,
+        );
         let (obstacles, outflows, zones) = host.regions();
         let groups = [
             obstacles.iter().map(|r| (r, 0.0)).collect(),
@@ -100,7 +109,7 @@ impl Tables {
         Tables {
             terrain,
             boundary,
-            boundary_start: bstart.to_vec(),
+            boundary_cells,
             bnx,
             bny,
             bcell: hmax,
@@ -118,7 +127,7 @@ impl Tables {
         StaticData {
             terrain: &self.terrain,
             boundary: &self.boundary,
-            boundary_start: &self.boundary_start,
+            boundary_cells: &self.boundary_cells,
             geo: &self.geo,
             emit,
         }
@@ -230,6 +239,19 @@ fn features(
         } else {
             0.0
         },
+    }
+}
+
+/// The most cells per search radius the scene's steps may take: the paper's gas law keeps two.
+/// Its stiff stress case throws one particle out of a block in tension at a speed that depends
+/// on the round-off (README, Stress), and finer cells reorder the sums: at four its peak went
+/// from 26.4 to 51.8 m/s, over the case's bound of 49.2. Until the gas law has a tensile
+/// correction, its scenes keep the grid they were measured on.
+fn max_grid_reach(prm: &SimParams) -> i32 {
+    if prm.pressure == 1 {
+        GRID_REACH as i32
+    } else {
+        super::MAX_GRID_REACH
     }
 }
 
@@ -404,6 +426,8 @@ impl GpuBackend {
             parity: 0,
             grid_cells: u32::MAX,
             grid_seen: (0, 0),
+            reach_seen: GRID_REACH as i32,
+            max_reach: max_grid_reach(&prm),
             n_alive: 0,
             n_sheet: 0,
             clock,

@@ -16,6 +16,7 @@
 //! Files: `build` (tables, sizes, pipelines), `stepping` (uploads, queues, batches),
 //! `readback` (every device→host copy), `profile` (per-pass timing).
 
+mod boundary_grid;
 mod build;
 mod profile;
 mod shape_grid;
@@ -31,8 +32,9 @@ use super::integrate::IntegratePass;
 use super::merge::MergePass;
 use super::probe::ProbePass;
 use super::resident::{
-    BatchHeader, Control, Layouts, Resident, StepParams, CENSUS_OFFSET, EMPTY_BOUNDS, HIST_BINS,
-    HIST_LO, HIST_PER_OCTAVE, MAX_DIM, N_ITEMS_OFFSET, STAT_QUANTITIES, STORAGE, T_BASE_OFFSET,
+    h_octaves, BatchHeader, Control, Layouts, Resident, StepParams, CENSUS_OFFSET, EMPTY_BOUNDS,
+    GRID_H_BINS, HIST_BINS, HIST_LO, HIST_PER_OCTAVE, MAX_DIM, MAX_REACH_OFFSET, N_ITEMS_OFFSET,
+    STAT_QUANTITIES, STORAGE, T_BASE_OFFSET,
 };
 use super::sort::SortPass;
 use super::stats::StatsPass;
@@ -50,8 +52,14 @@ const SHEET: f32 = -3.0e38;
 const UNSET_LEVEL: f32 = -3.0e38;
 /// Most particle-steps in one batch (1M particles: 8 steps per batch).
 const BATCH_WORK: f64 = 8.0 * 1024.0 * 1024.0;
-/// Grid cells per search radius (`REACH` in common.wgsl).
+/// Grid cells per search radius at an upload, and the finest cells (h0 / GRID_REACH) the cell
+/// arrays are sized for: each step's device picks its own reach (`grid_reach` in
+/// integrate.wgsl), never with finer cells.
 const GRID_REACH: u32 = 2;
+/// The most cells per search radius a step may take (`grid_reach` in integrate.wgsl): finer
+/// cells cost the sort and the cells' block maxima more than they spare (docs/architecture.md
+/// §5.3).
+const MAX_GRID_REACH: i32 = 4;
 
 struct Passes {
     sort: SortPass,
@@ -109,8 +117,12 @@ pub struct GpuBackend {
     /// Cells the per-cell sort passes are dispatched for: twice the last grid read back (the
     /// grid is a window over the sheet; the passes stride over a larger one).
     grid_cells: u32,
-    /// The last grid read back: cells stored, cells of the domain at that cell size.
+    /// The last grid read back: cells stored, cells of the domain at that cell size, and its
+    /// cells per search radius.
     grid_seen: (u64, u64),
+    reach_seen: i32,
+    /// The most cells per search radius a step may take (MAX_GRID_REACH unless a test holds it).
+    max_reach: i32,
     /// Live particles after the last batch (an upper bound while a batch runs).
     n_alive: u32,
     n_sheet: u32,
@@ -179,6 +191,23 @@ impl GpuBackend {
     /// stored (a window over the sheet) and cells of the whole domain at the same cell size.
     pub fn grid_cells(&self) -> (u64, u64) {
         self.grid_seen
+    }
+
+    /// Cells per search radius of the last grid read back (docs/architecture.md §5.3).
+    pub fn grid_reach(&self) -> i32 {
+        self.reach_seen
+    }
+
+    /// Holds the grid at most `reach` cells per search radius from the next step on (at
+    /// least 2): the tests' way to compare finer cells with the coarsest.
+    #[doc(hidden)]
+    pub fn set_max_reach(&mut self, reach: i32) {
+        self.max_reach = reach.max(GRID_REACH as i32);
+        self.ctx.queue.write_buffer(
+            &self.res.ctl,
+            MAX_REACH_OFFSET,
+            &self.max_reach.to_le_bytes(),
+        );
     }
 
     /// Ids of the falling particles in the device's slot order (the sort's falling-water bin,

@@ -3,11 +3,14 @@
 //! census from counting variants of the density and forces pipelines (`COUNT`).
 
 use super::*;
+use crate::gpu::forces::STAGES;
 
 /// One pass group's time per step.
 #[derive(Debug, Clone)]
 pub struct PassTime {
     pub name: &'static str,
+    /// The group this is a stage of (timed alone as well), if it is one.
+    pub stage_of: Option<&'static str>,
     /// Wall clock around the repeated group, device sync included.
     pub wall_ms: f64,
     /// Between the compute pass's begin and end timestamps (None without TIMESTAMP_QUERY).
@@ -34,6 +37,17 @@ pub struct Census {
     /// Neighbour-view texels the pair loop reads per accepted candidate beyond the one every
     /// candidate costs: (vx, vy, ρ, η), and with the balanced bed's wall term 1/f_l as well.
     pub forces_texels_accepted: f64,
+    /// Boundary particles visited and accepted per particle: over the density's evaluations,
+    /// and by the forces' walls.
+    pub density_boundary_visited: f64,
+    pub density_boundary_accepted: f64,
+    pub walls_boundary_visited: f64,
+    pub walls_boundary_accepted: f64,
+    /// The step's neighbour grid: cells per search radius, the cell's side (m) and the cells
+    /// of its window.
+    pub grid_reach: i32,
+    pub grid_cell: f64,
+    pub grid_cells: u32,
 }
 
 type Rec<'a> = Box<dyn Fn(&mut wgpu::ComputePass) + 'a>;
@@ -69,7 +83,7 @@ impl GpuBackend {
         });
         let period_ns = self.ctx.queue.get_timestamp_period() as f64;
         let mut out = Vec::new();
-        let groups: Vec<(&'static str, u32, Rec)> = vec![
+        let mut groups: Vec<(&'static str, u32, Rec)> = vec![
             (
                 "kick + drift",
                 1,
@@ -125,6 +139,18 @@ impl GpuBackend {
                 }),
             ),
         ];
+        // The forces pass's stages, each alone, after the pass.
+        let at = groups
+            .iter()
+            .position(|g| g.0 == "forces")
+            .expect("a forces group")
+            + 1;
+        let this = &*self;
+        for (k, &name) in STAGES.iter().enumerate().rev() {
+            let rec: Rec =
+                Box::new(move |pass: &mut wgpu::ComputePass| this.forces_stage(k, pass, p, n));
+            groups.insert(at, (name, 1, rec));
+        }
         // One recording of `count` runs of a group in a pass of its own, device sync included:
         // (wall seconds, device nanoseconds between the pass's timestamps where timed).
         let run = |name: &str, rec: &Rec, count: u32, timed: bool| -> Result<(f64, Option<f64>)> {
@@ -170,6 +196,7 @@ impl GpuBackend {
             let runs = ((1 + reps) * per) as f64;
             out.push(PassTime {
                 name,
+                stage_of: STAGES.contains(name).then_some("forces"),
                 wall_ms: wall * 1e3 / runs,
                 device_ms: one
                     .zip(all)
@@ -194,13 +221,13 @@ impl GpuBackend {
         let forces = std::mem::replace(&mut self.passes.forces, forces);
         self.ctx
             .queue
-            .write_buffer(&self.res.ctl, CENSUS_OFFSET, &[0u8; 32]);
+            .write_buffer(&self.res.ctl, CENSUS_OFFSET, &[0u8; 40]);
         let stepped = self.advance(f64::MAX, 1);
         self.passes.density = density;
         self.passes.forces = forces;
         stepped.map_err(|e| Error::run(format!("census step: {e}")))?;
-        let read = self.finish_and_read(self.encoder(), &[(&self.res.ctl, CENSUS_OFFSET, 32)])?;
-        let w: Vec<u32> = bytemuck::pod_collect_to_vec(&read[0]);
+        let (ctl, _) = self.read_control(self.encoder(), 0)?;
+        let w = ctl.census;
         let (sheet, evals) = (self.n_sheet.max(1) as f64, (w[0] as f64).max(1.0));
         Ok(Census {
             particles: self.n_sheet,
@@ -211,7 +238,27 @@ impl GpuBackend {
             forces_visited: w[3] as f64 / sheet,
             forces_accepted: w[4] as f64 / sheet,
             forces_texels_accepted: if self.wall_term() { 2.0 } else { 1.0 },
+            density_boundary_visited: w[6] as f64 / sheet,
+            density_boundary_accepted: w[7] as f64 / sheet,
+            walls_boundary_visited: w[8] as f64 / sheet,
+            walls_boundary_accepted: w[9] as f64 / sheet,
+            grid_reach: ctl.reach,
+            grid_cell: ctl.cell as f64,
+            grid_cells: ctl.ncells,
         })
+    }
+
+    /// Records stage `stage` of the forces pass (forces::STAGES) alone.
+    fn forces_stage(&self, stage: usize, pass: &mut wgpu::ComputePass, parity: usize, n: u32) {
+        self.passes.forces.record_stage(
+            stage,
+            pass,
+            self.res.bind(parity),
+            &self.res,
+            n,
+            self.grid_cells,
+            MAX_DIM,
+        );
     }
 
     /// Whether the scene's pipelines hold the balanced bed's wall term (`WALLED` in

@@ -91,6 +91,10 @@ impl GpuBackend {
         let hmax = hmax as f32;
         let nx = ((prm.width / cell).ceil() as u32).max(1);
         let ny = ((prm.height / cell).ceil() as u32).max(1);
+        let mut h_hist = [0u32; GRID_H_BINS];
+        for i in (0..n).filter(|&i| parts.on_sheet(i)) {
+            h_hist[h_octaves(parts.h[i] as f32, prm.h_max)] += 1;
+        }
         let ctl = Control {
             batch: BatchHeader {
                 active: 1,
@@ -105,6 +109,9 @@ impl GpuBackend {
             nblocks: (nx * ny + 2).div_ceil(256),
             accdt_bits: f32::MAX.to_bits(),
             hmax_bits: hmax.to_bits(),
+            reach: GRID_REACH as i32,
+            max_reach: self.max_reach,
+            h_hist,
             next_id: self.clock.next_id,
             lo_x: EMPTY_BOUNDS.0,
             lo_y: EMPTY_BOUNDS.0,
@@ -363,6 +370,7 @@ impl GpuBackend {
         self.clock.next_id = c.next_id;
         self.grid_cells = grid_cells_after(&c);
         self.grid_seen = (c.ncells as u64, domain_cells(&self.params.sim, c.cell));
+        self.reach_seen = c.reach;
         self.parity = parity;
         let step0 = self.clock.step;
         let t0 = self.clock.t;
