@@ -723,12 +723,18 @@ const FILL_FLOOR: f32 = 0.25;
 fn boundary_sums(x: vec2<f32>, h: f32) -> vec2<f32> {
     var s = vec2<f32>(0.0);
     let kc = support(h);
+    let rr = inflated(h);
     for (var dy = -1; dy <= 1; dy++) {
         let span = bnd_span(x, dy, h);
-        if (COUNT) {
-            bnd_visited += span.y - span.x;
-        }
         for (var k = span.x; k < span.y; k++) {
+            let next = bnd_next(k, span, x, rr);
+            if (next != k) {
+                k = next - 1u;
+                continue;
+            }
+            if (COUNT) {
+                bnd_visited += 1u;
+            }
             let b = bnd(k);
             let r = distance(x, b.xy);
             if (r < h) {
@@ -802,6 +808,27 @@ fn bnd_box_meets(t: vec4<u32>, o: vec2<f32>, corner: vec2<f32>, rr: f32) -> bool
     }
     let gap = max(max(lo - o, o - hi), vec2<f32>(0.0));
     return dot(gap, gap) < rr * rr;
+}
+
+// Boundary particles also go in chunks of BND_CHUNK consecutive slots (of the grid's cell
+// order, so mostly a run along one wall), each with the box of its particles as f32 bits in the
+// grid's table after its cells (boundary_grid.rs). A search's loop over a span passes over a
+// chunk whose box lies beyond its support in one iteration: its particles are at r ≥ the
+// support and would add nothing, and the rest keep their order.
+const BND_CHUNK: u32 = 8u;
+
+// Slot k of span [first, end) itself, or, where k opens a chunk (or the span) whose box the
+// disc of radius rr around x misses, the first slot after that chunk (at most end).
+fn bnd_next(k: u32, span: vec2<u32>, x: vec2<f32>, rr: f32) -> u32 {
+    if (k % BND_CHUNK != 0u && k != span.x) {
+        return k;
+    }
+    let t = textureLoad(bstart_view, nb_texel(prm.bnx * prm.bny + 1u + k / BND_CHUNK), 0);
+    let gap = max(max(bitcast<vec2<f32>>(t.xy) - x, x - bitcast<vec2<f32>>(t.zw)), vec2<f32>(0.0));
+    if (dot(gap, gap) < rr * rr) {
+        return k;
+    }
+    return min((k / BND_CHUNK + 1u) * BND_CHUNK, span.y);
 }
 
 // A box corner of the boundary grid's table, in cells: x in the low 16 bits, y in the high.

@@ -378,9 +378,15 @@ fn forces(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
 // Σ V_k ∇W(x − x_k, h) over boundary particles: the wall's part of ∂ρ_i/∂x_i.
 fn wall_gradient(x: vec2<f32>, h: f32) -> vec2<f32> {
     var s = vec2<f32>(0.0);
+    let rr = inflated(h);
     for (var dy = -1; dy <= 1; dy++) {
         let span = bnd_span(x, dy, h);
         for (var k = span.x; k < span.y; k++) {
+            let next = bnd_next(k, span, x, rr);
+            if (next != k) {
+                k = next - 1u;
+                continue;
+            }
             let bp = bnd(k);
             let d = x - bp.xy;
             s += bp.z * grad_factor(length(d), h) * d;
@@ -403,12 +409,18 @@ fn forces_walls(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     let mi = mr[i];
     var a = ax[i].xy;
     if (BOUNDARY) {
+        let rr = inflated(mi.z);
         for (var dy = -1; dy <= 1; dy++) {
             let span = bnd_span(me.xy, dy, mi.z);
-            if (COUNT) {
-                bnd_visited += span.y - span.x;
-            }
             for (var k = span.x; k < span.y; k++) {
+                let next = bnd_next(k, span, me.xy, rr);
+                if (next != k) {
+                    k = next - 1u;
+                    continue;
+                }
+                if (COUNT) {
+                    bnd_visited += 1u;
+                }
                 let bp = bnd(k);
                 let x = me.xy - bp.xy;
                 let r = length(x);

@@ -1,17 +1,24 @@
 //! The static boundary grid's cell table for the device: per cell, its first boundary particle
 //! and the box its particles occupy within it, so that a search skips the cells whose
-//! particles all lie beyond its disc (`bnd_span` in common.wgsl). Houses are outlined by
-//! boundary particles half a spacing apart in cells of h_max: a support of about h0 meets a
-//! few of a cell's particles, along one wall, and the box lets it pass over the cells whose
-//! wall it does not reach. A skipped particle lies at r ≥ the support, so it would add
-//! nothing, and the sums over the rest keep their order: the same bits.
+//! particles all lie beyond its disc (`bnd_span` in common.wgsl); and per chunk of [`CHUNK`]
+//! consecutive particles the same box, so that the loop over a span passes over a chunk in one
+//! iteration (`bnd_next`). Houses are outlined by boundary particles half a spacing apart in
+//! cells of h_max: a support of about h0 meets a few of a cell's particles, along one wall, and
+//! the boxes let it pass over the cells and runs of wall it does not reach. A skipped particle
+//! lies at r ≥ the support, so it would add nothing, and the sums over the rest keep their
+//! order: the same bits.
 
 /// Steps of a cell's side in a box coordinate (16 bits).
 const BOX_STEPS: f64 = 65535.0;
 
+/// Boundary particles per chunk (`BND_CHUNK` in common.wgsl).
+pub const CHUNK: usize = 8;
+
 /// The texels of the cell table: (first particle, box low corner, box high corner, 0) per
 /// cell, then (particle count, -, -, -); a corner is two 16-bit fractions of the cell's side
 /// (x low, y high), rounded outward. An empty cell's box has its low corner above its high.
+/// Then one texel per chunk of [`CHUNK`] consecutive particles: the f32 bits of its box's
+/// (x low, y low, x high, y high), exact.
 /// `start` is the grid's cell starts (one past the cells), `boundary` its particles in cell
 /// order as the device reads them (x, y in f32), `origin` and `cell` the grid's as the
 /// device's `prm.borigin_*` and `prm.bcell`.
@@ -45,6 +52,16 @@ pub fn cell_table(
         }
     }
     out.push([start[cells], 0, 0, 0]);
+    for chunk in boundary.chunks(CHUNK) {
+        let (mut lo, mut hi) = ([f32::MAX; 2], [f32::MIN; 2]);
+        for p in chunk {
+            for a in 0..2 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        }
+        out.push([lo[0], lo[1], hi[0], hi[1]].map(f32::to_bits));
+    }
     out
 }
 
@@ -70,7 +87,10 @@ mod tests {
             [0.1, 0.9, 1.0, 0.0],
         ];
         let t = cell_table(&[0, 3, 3], &boundary, 2, [-1.0, -1.0], 2.0);
-        assert_eq!(t.len(), 3);
+        assert_eq!(t.len(), 4);
+        // The one chunk's box, exact.
+        let b = t[3].map(f32::from_bits);
+        assert_eq!(b, [-0.5, -0.99, 0.75, 0.9]);
         assert_eq!([t[0][0], t[1][0], t[2][0]], [0, 3, 3]);
         let (lo, hi) = (corner(t[0][1]), corner(t[0][2]));
         for p in &boundary {
