@@ -234,7 +234,8 @@ fn cursor(c: u32) -> u32 {
 // (height, 1 if NoData, -, -) per terrain cell, row 0 south;
 @group(0) @binding(17) var terrain_view: texture_2d<f32>;
 // boundary particles (x, y, volume, 0) in the cell order of their static grid, and the grid's
-// cells (first particle, box of its particles; boundary_grid.rs);
+// table: per cell its first particle and its particles' box, then per chunk of BND_CHUNK
+// particles their box (boundary_grid.rs);
 @group(0) @binding(18) var bnd_view: texture_2d<f32>;
 @group(0) @binding(19) var bstart_view: texture_2d<u32>;
 // shapes, three texels each: (kind 0 rect 1 circle 2 polygon, first vertex, vertex count, value),
@@ -817,8 +818,8 @@ fn bnd_box_meets(t: vec4<u32>, o: vec2<f32>, corner: vec2<f32>, rr: f32) -> bool
 // support and would add nothing, and the rest keep their order.
 const BND_CHUNK: u32 = 8u;
 
-// Slot k of span [first, end) itself, or, where k opens a chunk (or the span) whose box the
-// disc of radius rr around x misses, the first slot after that chunk (at most end).
+// Slot k of `span` itself, or, where k opens a chunk (or the span) whose box the disc of
+// radius rr around x misses, the first slot after that chunk (at most the span's end).
 fn bnd_next(k: u32, span: vec2<u32>, x: vec2<f32>, rr: f32) -> u32 {
     if (k % BND_CHUNK != 0u && k != span.x) {
         return k;

@@ -128,7 +128,7 @@ pub struct Control {
     /// candidates examined and accepted, forces candidates visited and accepted, density
     /// candidates read from the neighbour view, boundary particles visited and accepted by
     /// the density evaluations and by the forces' walls.
-    pub census: [u32; 10],
+    pub census: [u32; CENSUS_WORDS],
     /// This step's grid window: its first cell (from the domain's origin), and the sheet's
     /// cell bounds the sort reduces for it (reset to [`EMPTY_BOUNDS`] after use).
     pub gx0: i32,
@@ -166,6 +166,9 @@ pub const EMPTY_BOUNDS: (i32, i32) = (1 << 30, -(1 << 30));
 
 /// Byte offset of [`Control::max_reach`].
 pub const MAX_REACH_OFFSET: u64 = std::mem::offset_of!(Control, max_reach) as u64;
+
+/// Words of [`Control::census`].
+pub const CENSUS_WORDS: usize = 10;
 
 /// Byte offset of [`Control::census`].
 pub const CENSUS_OFFSET: u64 = std::mem::offset_of!(Control, census) as u64;

@@ -37,7 +37,8 @@ const BATCH_MAX: u32 = 64;
 pub(super) struct Tables {
     pub terrain: Vec<[f32; 2]>,
     pub boundary: Vec<[f32; 4]>,
-    /// The boundary grid's cells: first particle and the box of its particles.
+    /// The boundary grid's table: per cell its first particle and its particles' box, then the
+    /// boxes of the chunks (`boundary_grid::cell_table`).
     pub boundary_cells: Vec<[u32; 4]>,
     /// The boundary grid: cells along x and y, cell size, lower corner.
     bnx: usize,

@@ -32,9 +32,9 @@ use super::integrate::IntegratePass;
 use super::merge::MergePass;
 use super::probe::ProbePass;
 use super::resident::{
-    h_octaves, BatchHeader, Control, Layouts, Resident, StepParams, CENSUS_OFFSET, EMPTY_BOUNDS,
-    GRID_H_BINS, HIST_BINS, HIST_LO, HIST_PER_OCTAVE, MAX_DIM, MAX_REACH_OFFSET, N_ITEMS_OFFSET,
-    STAT_QUANTITIES, STORAGE, T_BASE_OFFSET,
+    h_octaves, BatchHeader, Control, Layouts, Resident, StepParams, CENSUS_OFFSET, CENSUS_WORDS,
+    EMPTY_BOUNDS, GRID_H_BINS, HIST_BINS, HIST_LO, HIST_PER_OCTAVE, MAX_DIM, MAX_REACH_OFFSET,
+    N_ITEMS_OFFSET, STAT_QUANTITIES, STORAGE, T_BASE_OFFSET,
 };
 use super::sort::SortPass;
 use super::stats::StatsPass;

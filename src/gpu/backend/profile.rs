@@ -221,7 +221,7 @@ impl GpuBackend {
         let forces = std::mem::replace(&mut self.passes.forces, forces);
         self.ctx
             .queue
-            .write_buffer(&self.res.ctl, CENSUS_OFFSET, &[0u8; 40]);
+            .write_buffer(&self.res.ctl, CENSUS_OFFSET, &[0u8; 4 * CENSUS_WORDS]);
         let stepped = self.advance(f64::MAX, 1);
         self.passes.density = density;
         self.passes.forces = forces;
