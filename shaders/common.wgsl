@@ -481,11 +481,10 @@ fn image(e: u32, p: vec2<f32>, reach: f32) -> vec4<f32> {
     return m;
 }
 
+// This step's grid (Control's cell, reach, nx, ny, gx0, gy0) as the functions below read it.
 // Neighbour loops visit the cells within `reach` of a point's cell: cells are 1/reach of the
-// search radius, which bounds every h (smaller cells, fewer candidates to reject). reach is 2
-// unless most of the sheet's h are well below the largest (step_begin).
-
-// This step's grid (Control's cell, nx, ny, gx0, gy0) as the functions below read it: a private
+// search radius, which bounds every h (smaller cells, fewer candidates to reject); reach is 2
+// unless most of the sheet's h are well below the largest (step_begin). A private
 // copy, which every entry point that uses them fills with load_grid() first. lavapipe compiles
 // each storage-buffer load, even at an address every lane shares, as a loop over the lanes, and
 // a neighbour search reads the grid about ten times per row.

@@ -86,7 +86,8 @@ impl ForcesPass {
             }
             1 => self.views.dispatch(pass, b, n, max_dim),
             2 => self.pairs.dispatch(pass, b, n, max_dim),
-            _ => self.walls.dispatch(pass, b, n, max_dim),
+            3 => self.walls.dispatch(pass, b, n, max_dim),
+            _ => panic!("the forces pass has {} stages, not {stage}", STAGES.len()),
         }
     }
 }
